@@ -1,0 +1,25 @@
+"""Errors raised on bad input: one line, naming the field and the allowed range."""
+
+
+class InputError(ValueError):
+    """Invalid user input (config, parameters, spike trains, files).
+
+    The message is a single line of the form ``field: problem (allowed: range)``
+    so that the CLI can print it as is.
+    """
+
+    def __init__(self, field: str, problem: str, allowed: str | None = None):
+        self.field = field
+        msg = f"{field}: {problem}"
+        if allowed:
+            msg += f" (allowed: {allowed})"
+        super().__init__(msg)
+
+
+class SolverError(RuntimeError):
+    """A numerical solver failed; carries its status."""
+
+    def __init__(self, message: str, status: str | None = None, last_iterate=None):
+        self.status = status
+        self.last_iterate = last_iterate
+        super().__init__(message if status is None else f"{message} (status: {status})")

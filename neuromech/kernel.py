@@ -1,0 +1,284 @@
+"""Compiled stepping kernel: generated C (a loop over units), loaded as a CasADi Function.
+
+The per-group and muscle steps of :mod:`scheme` are CasADi SX Functions. This module turns their
+instruction lists into straight C statements placed inside a loop over units (structure of
+arrays, so the compiler can vectorise it), wraps the time loop of a chunk of ``M`` steps around
+it (spike injection, reductions, recording), compiles it once with gcc and caches the shared
+library on disk, keyed by a hash of the source. The library follows CasADi's external-function
+ABI and is loaded with ``casadi.external``: the forward path is a CasADi Function call per chunk.
+
+Why not ``map``/``mapaccum`` code generation directly: measured here, CasADi's generated map
+calls the unit function through pointer tables (48 ns per unit-step for 3328 units), and
+``mapaccum`` would also repeat the constant parameter table at every step. The loop below runs
+the same expressions at a few ns per unit-step.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import tempfile
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import scheme
+
+#: Columns of the recorded table, per recorded instant.
+RECORD = ("F_c", "F_e", "k_c", "eps", "F_S", "F_FR", "F_FI", "F_FF", "active", "relaxed")
+
+_UNARY = {
+    ca.OP_NEG: "(-{0})", ca.OP_EXP: "exp({0})", ca.OP_LOG: "log({0})", ca.OP_SQRT: "sqrt({0})",
+    ca.OP_SQ: "(({0})*({0}))", ca.OP_FABS: "fabs({0})", ca.OP_NOT: "(double)(!({0}))",
+    ca.OP_TANH: "tanh({0})", ca.OP_INV: "(1.0/({0}))", ca.OP_TWICE: "(2.0*({0}))",
+    ca.OP_EXPM1: "expm1({0})", ca.OP_LOG1P: "log1p({0})", ca.OP_SIN: "sin({0})", ca.OP_COS: "cos({0})",
+    ca.OP_ERF: "erf({0})", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})", ca.OP_ASSIGN: "({0})",
+    ca.OP_SIGN: "(double)((({0})>0)-(({0})<0))",
+}
+_BINARY = {
+    ca.OP_ADD: "({0}+{1})", ca.OP_SUB: "({0}-{1})", ca.OP_MUL: "({0}*{1})", ca.OP_DIV: "({0}/{1})",
+    ca.OP_LT: "(double)({0}<{1})", ca.OP_LE: "(double)({0}<={1})", ca.OP_EQ: "(double)({0}=={1})",
+    ca.OP_NE: "(double)({0}!={1})", ca.OP_AND: "(double)(({0}!=0)&&({1}!=0))",
+    ca.OP_OR: "(double)(({0}!=0)||({1}!=0))", ca.OP_FMIN: "fmin({0},{1})", ca.OP_FMAX: "fmax({0},{1})",
+    ca.OP_POW: "pow({0},{1})", ca.OP_CONSTPOW: "pow({0},{1})", ca.OP_IF_ELSE_ZERO: "(({0}!=0)?({1}):0.0)",
+    ca.OP_COPYSIGN: "copysign({0},{1})", ca.OP_ATAN2: "atan2({0},{1})", ca.OP_HYPOT: "hypot({0},{1})",
+}
+
+
+def emit_sx(f: ca.Function, inputs: list[list[str]], outputs: list[list[str]], prefix: str) -> str:
+    """C statements evaluating SX Function ``f``: ``inputs[i][nz]`` are C expressions for its
+    inputs, ``outputs[i][nz]`` C lvalues for its outputs. Work variables are ``{prefix}{k}``."""
+    if not f.is_a("SXFunction"):
+        raise TypeError("emit_sx needs an SX Function")
+    lines = [f"double {', '.join(f'{prefix}{k}' for k in range(max(f.sz_w(), 1)))};"]
+    # outputs go to temporaries first and are stored at the end: an output may alias an input
+    # (in-place state update) that a later instruction still reads
+    stores = []
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        i = f.instruction_input(k)
+        o = f.instruction_output(k)
+        w = lambda j: f"{prefix}{j}"  # noqa: E731
+        if op == ca.OP_CONST:
+            lines.append(f"{w(o[0])} = {f.instruction_constant(k)!r};")
+        elif op == ca.OP_INPUT:
+            lines.append(f"{w(o[0])} = {inputs[i[0]][i[1]]};")
+        elif op == ca.OP_OUTPUT:
+            if outputs[o[0]] is not None:
+                tmp = f"{prefix}o{o[0]}_{o[1]}"
+                lines.append(f"const double {tmp} = {w(i[0])};")
+                stores.append(f"{outputs[o[0]][o[1]]} = {tmp};")
+        elif op in _UNARY:
+            lines.append(f"{w(o[0])} = {_UNARY[op].format(w(i[0]))};")
+        elif op in _BINARY:
+            lines.append(f"{w(o[0])} = {_BINARY[op].format(w(i[0]), w(i[1]))};")
+        else:
+            raise NotImplementedError(f"SX operation {op} not supported by the kernel emitter")
+    return "\n".join(lines + stores)
+
+
+def _indent(text: str, n: int) -> str:
+    pad = " " * n
+    return "\n".join(pad + line for line in text.splitlines())
+
+
+@dataclass(frozen=True)
+class KernelShape:
+    n_cap: int        # groups (padded)
+    e_cap: int        # spike events per chunk (capacity)
+    m_steps: int      # steps per call
+    rec_every: int    # record every this many steps
+
+    @property
+    def n_rec(self) -> int:
+        return self.m_steps // self.rec_every
+
+
+def generate_source(shape: KernelShape, name: str) -> str:
+    N, E, M, RE = shape.n_cap, shape.e_cap, shape.m_steps, shape.rec_every
+    NR = len(RECORD)
+    gs = scheme.group_step_function()
+    pre = scheme.muscle_pre_function()
+    post = scheme.muscle_post_function()
+    ng = len(scheme.GROUP_PARAMS)
+    nmp = len(scheme.MUSCLE_PARAMS)
+    X = lambda r: f"X[{r}*{N}+g]"  # noqa: E731  state row r of group g (SoA)
+    P = lambda r: f"P[{r}*{N}+g]"  # noqa: E731
+    group_code = emit_sx(
+        gs,
+        inputs=[[X(j) for j in range(6)], [f"inj[{j}*{N}+g]" for j in range(6)], [X(6)], [X(7)],
+                [P(j) for j in range(ng)], ["mid0", "mid1"], [f"mp[{j}]" for j in range(nmp)]],
+        outputs=[[X(j) for j in range(6)], [X(6)], [X(7)], ["act"], ["rel"]],
+        prefix="w")
+    pre_code = emit_sx(pre, inputs=[[f"mus[{j}]" for j in range(5)], [f"mp[{j}]" for j in range(nmp)]],
+                       outputs=[["mid0", "mid1"]], prefix="q")
+    post_code = emit_sx(post, inputs=[[f"mus[{j}]" for j in range(5)], ["mid0", "mid1"], ["Fc1"],
+                                      [f"mp[{j}]" for j in range(nmp)]],
+                        outputs=[[f"mus1[{j}]" for j in range(5)]], prefix="p")
+    return f"""/* generated by neuromech.kernel: do not edit */
+#include <math.h>
+#include <string.h>
+typedef double casadi_real;
+typedef long long int casadi_int;
+#define EXPORT __attribute__((visibility("default")))
+#define N_CAP {N}
+#define E_CAP {E}
+#define M_STEPS {M}
+#define REC_EVERY {RE}
+#define N_REC_COLS {NR}
+
+static const casadi_int sp_mus[3] = {{5, 1, 1}};
+static const casadi_int sp_X[3] = {{{8 * N}, 1, 1}};
+static const casadi_int sp_P[3] = {{{ng * N}, 1, 1}};
+static const casadi_int sp_mp[3] = {{{nmp}, 1, 1}};
+static const casadi_int sp_ev[3] = {{{8 * E}, 1, 1}};
+static const casadi_int sp_1[3] = {{1, 1, 1}};
+static const casadi_int sp_ts[3] = {{5, 1, 1}};
+static const casadi_int sp_rec[3] = {{{NR * shape.n_rec}, 1, 1}};
+
+static int run_chunk(const casadi_real** arg, casadi_real** res, casadi_real* inj) {{
+  const double* mus_in = arg[0];
+  const double* P = arg[2];
+  const double* mp = arg[3];
+  const double* ev = arg[4];
+  const long n_ev = (long)arg[5][0];
+  const double* ts = arg[6];
+  double* X = res[1];
+  double* rec = res[2];
+  double mus[5], mus1[5];
+  long e = 0, n, g, tp, j;
+  memcpy(X, arg[1], sizeof(double) * 8 * N_CAP);
+  memcpy(mus, mus_in, sizeof(mus));
+  memset(inj, 0, sizeof(double) * 6 * N_CAP);
+  for (n = 0; n < M_STEPS; ++n) {{
+    long e0 = e;
+    /* spikes arriving inside this step: exact filter increments (calcium.filter_weights) */
+    while (e < n_ev && (long)ev[e] == n) {{
+      long gg = (long)ev[E_CAP + e];
+      for (j = 0; j < 6; ++j) inj[j * N_CAP + gg] += ev[(2 + j) * E_CAP + e];
+      ++e;
+    }}
+    double mid0, mid1;
+    {{
+{_indent(pre_code, 6)}
+    }}
+    double Fc1 = 0.0, kc1 = 0.0, act_sum = 0.0, rel_sum = 0.0, Ftype[4] = {{0.0, 0.0, 0.0, 0.0}};
+    for (tp = 0; tp < 4; ++tp) {{
+      double Ft = 0.0, kt = 0.0, at = 0.0, rt = 0.0;
+      const long g0 = (long)ts[tp], g1 = (long)ts[tp + 1];
+#pragma omp simd reduction(+:Ft,kt,at,rt)
+      for (g = g0; g < g1; ++g) {{
+        double act, rel;
+{_indent(group_code, 8)}
+        Ft += X[7 * N_CAP + g];
+        kt += X[6 * N_CAP + g];
+        at += act * P[10 * N_CAP + g];
+        rt += rel * P[10 * N_CAP + g];
+      }}
+      Ftype[tp] = Ft; Fc1 += Ft; kc1 += kt; act_sum += at; rel_sum += rt;
+    }}
+    for (; e0 < e; ++e0) {{
+      long gg = (long)ev[E_CAP + e0];
+      for (j = 0; j < 6; ++j) inj[j * N_CAP + gg] = 0.0;
+    }}
+    {{
+{_indent(post_code, 6)}
+    }}
+    memcpy(mus, mus1, sizeof(mus));
+    if ((n + 1) % REC_EVERY == 0) {{
+      double* r = rec + ((n + 1) / REC_EVERY - 1) * N_REC_COLS;
+      r[0] = Fc1; r[1] = mus[2]; r[2] = kc1; r[3] = mus[0];
+      r[4] = Ftype[0]; r[5] = Ftype[1]; r[6] = Ftype[2]; r[7] = Ftype[3];
+      r[8] = act_sum; r[9] = rel_sum;
+    }}
+  }}
+  memcpy(res[0], mus, sizeof(mus));
+  return 0;
+}}
+
+EXPORT int {name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{
+  return run_chunk(arg, res, w);
+}}
+EXPORT casadi_int {name}_n_in(void) {{ return 7; }}
+EXPORT casadi_int {name}_n_out(void) {{ return 3; }}
+EXPORT const char* {name}_name_in(casadi_int i) {{
+  static const char* names[] = {{"mus", "X", "P", "mp", "events", "n_events", "type_start"}};
+  return (i >= 0 && i < 7) ? names[i] : 0;
+}}
+EXPORT const char* {name}_name_out(casadi_int i) {{
+  static const char* names[] = {{"mus1", "X1", "record"}};
+  return (i >= 0 && i < 3) ? names[i] : 0;
+}}
+EXPORT const casadi_int* {name}_sparsity_in(casadi_int i) {{
+  switch (i) {{
+    case 0: return sp_mus; case 1: return sp_X; case 2: return sp_P; case 3: return sp_mp;
+    case 4: return sp_ev; case 5: return sp_1; case 6: return sp_ts; default: return 0;
+  }}
+}}
+EXPORT const casadi_int* {name}_sparsity_out(casadi_int i) {{
+  switch (i) {{ case 0: return sp_mus; case 1: return sp_X; case 2: return sp_rec; default: return 0; }}
+}}
+EXPORT int {name}_work(casadi_int* sz_arg, casadi_int* sz_res, casadi_int* sz_iw, casadi_int* sz_w) {{
+  if (sz_arg) *sz_arg = 7;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 6 * N_CAP;
+  return 0;
+}}
+"""
+
+
+CFLAGS = ["-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd",
+          "-fPIC", "-shared"]
+
+
+def cache_dir() -> Path:
+    d = os.environ.get("NEUROMECH_CACHE")
+    p = Path(d) if d else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "neuromech"
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+_loaded: dict[KernelShape, ca.Function] = {}
+_lock = threading.Lock()
+
+
+def get_kernel(shape: KernelShape) -> ca.Function:
+    """The compiled chunk Function for ``shape`` (built once per process, cached on disk)."""
+    with _lock:
+        if shape in _loaded:
+            return _loaded[shape]
+        name = "nm_chunk"
+        src = generate_source(shape, name)
+        key = hashlib.sha256((src + " ".join(CFLAGS) + ca.__version__).encode()).hexdigest()[:20]
+        so = cache_dir() / f"nm_{key}.so"
+        if not so.exists():
+            with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
+                c = Path(tmp) / "k.c"
+                c.write_text(src)
+                out = Path(tmp) / "k.so"
+                try:
+                    subprocess.run(["gcc", *CFLAGS, str(c), "-o", str(out), "-lm"], check=True,
+                                   capture_output=True, text=True)
+                except FileNotFoundError as exc:  # pragma: no cover
+                    raise RuntimeError("gcc not found: the simulation kernel needs a C compiler") from exc
+                except subprocess.CalledProcessError as exc:  # pragma: no cover
+                    raise RuntimeError(f"compiling the simulation kernel failed: {exc.stderr.strip()[:500]}") from exc
+                os.replace(out, so)  # atomic: a concurrent process sees a whole library or none
+        f = ca.external(name, str(so))
+        _loaded[shape] = f
+        return f
+
+
+def round_up(n: int, to: int) -> int:
+    return max(to, -(-n // to) * to)
+
+
+def pow2_at_least(n: int, lo: int = 256) -> int:
+    p = lo
+    while p < n:
+        p *= 2
+    return p

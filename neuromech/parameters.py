@@ -1,0 +1,311 @@
+"""Parameter sets: plain data (TOML presets), validated against a schema, overridable key by key.
+
+A parameter set is a nested dict. Every preset is ``presets/_base.toml`` (the paper's Tables 1, 2, 4
+and section 2.1, shared by all) deep-merged with the preset's own file (Table 3 or Table 5 values
+and an anatomy). Keys carry their units (``F_max_N``, ``tau_1_s``); everything is SI except calcium
+concentrations, kept in umol/L as in the paper (see docs/model.md).
+
+>>> p = load_preset("fusion_M1").override({"mechanics.F_max_N": 350.0})
+>>> p["mechanics"]["F_max_N"]
+350.0
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any, Iterable, Mapping
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from .errors import InputError
+
+#: Motor-unit types, in recruitment (size) order: unit 1 is the smallest, an S unit.
+TYPES = ("S", "FR", "FI", "FF")
+
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class Field:
+    kind: type  # float, int, bool or str
+    lo: float = -INF
+    hi: float = INF
+    lo_open: bool = False  # True: value must be > lo
+    doc: str = ""
+
+    def allowed(self) -> str:
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "a string"
+        lo = "(" if self.lo_open else "["
+        return f"{lo}{_fmt(self.lo)}, {_fmt(self.hi)}]"
+
+    def check(self, key: str, value: Any) -> Any:
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise InputError(key, f"expected true/false, got {value!r}", self.allowed())
+            return value
+        if self.kind is str:
+            if not isinstance(value, str):
+                raise InputError(key, f"expected a string, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(key, f"expected a number, got {value!r}", self.allowed())
+        if self.kind is int:
+            if float(value) != int(value):
+                raise InputError(key, f"expected an integer, got {value!r}", self.allowed())
+            value = int(value)
+        else:
+            value = float(value)
+        if not math.isfinite(value):
+            raise InputError(key, f"must be finite, got {value!r}", self.allowed())
+        too_low = value <= self.lo if self.lo_open else value < self.lo
+        if too_low or value > self.hi:
+            raise InputError(key, f"{value!r} out of range", self.allowed())
+        return value
+
+
+def _fmt(x: float) -> str:
+    if x == INF:
+        return "inf"
+    if x == -INF:
+        return "-inf"
+    return f"{x:g}"
+
+
+def _pos(doc: str = "", hi: float = INF) -> Field:
+    return Field(float, 0.0, hi, lo_open=True, doc=doc)
+
+
+def _nonneg(doc: str = "", hi: float = INF) -> Field:
+    return Field(float, 0.0, hi, doc=doc)
+
+
+def _schema() -> dict[str, Field]:
+    s: dict[str, Field] = {
+        "description": Field(str),
+        "anatomy.n_units": Field(int, 1, 100000, doc="number of motor units N"),
+        "anatomy.innervation_ratio_range": Field(float, 1.0, 1e6, doc="largest/smallest fibres per unit"),
+        "anatomy.mean_innervation_ratio": Field(float, 1.0, 1e7, doc="mean fibres per unit"),
+        "mechanics.F_max_N": _pos("maximal muscle force"),
+        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness"),
+        "mechanics.k_s1_N_per_m": _pos("tendon stiffness"),
+        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity"),
+        "mechanics.mass_kg": _pos("muscle mass"),
+        "mechanics.L_c0_m": _pos("optimal muscle length"),
+        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0"),
+        "mechanics.a": _nonneg("velocity contribution (eq 23)"),
+        "mechanics.b": _pos("force-length scale (eq 25)"),
+        "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)"),
+        "voluntary.a": _pos("slope of the threshold function (eq 1)"),
+        "voluntary.RR_percent": Field(float, 0.0, 100.0, lo_open=True, doc="recruitment range, % MVC"),
+        "voluntary.Fr_min_Hz": _pos("minimal firing rate"),
+        "voluntary.PFR_1_Hz": _pos("peak firing rate of unit 1"),
+        "voluntary.PFRD_Hz": _nonneg("peak firing rate difference"),
+        "voluntary.isi_cv": Field(float, 0.0, 0.5, doc="coefficient of variation of the ISI"),
+        "voluntary.refractory_s": _nonneg("shortest inter-spike interval", hi=1.0),
+        "calcium.tau_D_s": _nonneg("calcium release delay", hi=1.0),
+        "calcium.relaxed_tolerance_umol_per_L": _pos("eq 8 tolerance"),
+        "twitch.scale_by_fibres": Field(bool),
+        "stimulation.i_max_mA": _pos("maximal intensity of the stimulator"),
+        "stimulation.pw_max_us": _pos("maximal pulse width of the stimulator"),
+        "stimulation.c1": _pos("plateau of the recruitment curve (eq 3-4)"),
+        "stimulation.c2": _pos("slope of the recruitment curve"),
+        "stimulation.c3": Field(float, -10.0, 10.0, doc="inflection point of the recruitment curve"),
+        "simulation.dt_s": _pos("integration step", hi=0.01),
+    }
+    for t in TYPES:
+        s[f"anatomy.type_fractions.{t}"] = Field(float, 0.0, 1.0, doc=f"fraction of {t} units")
+        s[f"calcium.{t}.U_r_umol_per_L"] = _nonneg(f"{t} rest calcium")
+        s[f"calcium.{t}.U_c_umol_per_L"] = _pos(f"{t} contraction threshold")
+        s[f"calcium.{t}.R"] = _pos(f"{t} calcium amplitude")
+        s[f"calcium.{t}.tau_1_s"] = _pos(f"{t} calcium rise", hi=1.0)
+        s[f"calcium.{t}.tau_2_s"] = _pos(f"{t} calcium descent", hi=10.0)
+        s[f"twitch.{t}.T_lead_s"] = _nonneg(f"{t} twitch lead", hi=1.0)
+        s[f"twitch.{t}.T_c_s"] = _pos(f"{t} contraction time", hi=1.0)
+        s[f"twitch.{t}.T_hr_s"] = _pos(f"{t} half-relaxation time", hi=5.0)
+        s[f"twitch.{t}.F_max_N"] = _pos(f"{t} twitch peak")
+    return s
+
+
+SCHEMA: dict[str, Field] = _schema()
+
+#: Keys of a sub-muscle entry (``[[anatomy.submuscles]]``).
+SUBMUSCLE_SCHEMA = {
+    "name": Field(str),
+    "n_units": Field(int, 1, 100000),
+    "mean_innervation_ratio": Field(float, 1.0, 1e7),
+}
+
+
+def _flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _deep_merge(base: dict, over: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _set_dotted(d: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    for p in parts[:-1]:
+        d = d.setdefault(p, {})
+        if not isinstance(d, dict):
+            raise InputError(key, "is not a section")
+    d[parts[-1]] = value
+
+
+def _known_keys_hint(key: str) -> str:
+    section = key.rsplit(".", 1)[0] if "." in key else ""
+    near = sorted(k for k in SCHEMA if k.startswith(section + ".")) if section else []
+    if near:
+        shown = ", ".join(near[:8]) + (", ..." if len(near) > 8 else "")
+        return f"known keys here: {shown}"
+    return "see `neuromech presets --keys`"
+
+
+class Parameters(dict):
+    """A validated parameter set (a nested dict). Build with :func:`load_preset`."""
+
+    name: str = "custom"
+
+    def __init__(self, data: Mapping, name: str = "custom"):
+        super().__init__(copy.deepcopy(dict(data)))
+        self.name = name
+        self.validate()
+
+    # -- access -----------------------------------------------------------
+    def get_dotted(self, key: str) -> Any:
+        d: Any = self
+        for p in key.split("."):
+            d = d[p]
+        return d
+
+    def flat(self) -> dict[str, Any]:
+        return _flatten(self)
+
+    # -- overrides ----------------------------------------------------------
+    def override(self, changes: Mapping[str, Any] | None = None, **kw) -> "Parameters":
+        """A copy with ``changes`` applied; keys are dotted (``"mechanics.F_max_N"``)."""
+        changes = dict(changes or {}, **kw)
+        data = copy.deepcopy(dict(self))
+        for key, value in changes.items():
+            if key not in SCHEMA and not key.startswith("anatomy.submuscles"):
+                raise InputError(key, "unknown parameter", _known_keys_hint(key))
+            _set_dotted(data, key, value)
+        return Parameters(data, name=self.name)
+
+    # -- validation -----------------------------------------------------------
+    def validate(self) -> None:
+        for key, value in self.flat().items():
+            if key.startswith("anatomy.submuscles"):
+                continue
+            field = SCHEMA.get(key)
+            if field is None:
+                raise InputError(key, "unknown parameter", _known_keys_hint(key))
+            _set_dotted(self, key, field.check(key, value))
+        subs = self.get("anatomy", {}).get("submuscles")
+        if subs is not None:
+            if not isinstance(subs, list) or not subs:
+                raise InputError("anatomy.submuscles", "must be a non-empty list of tables")
+            for j, sm in enumerate(subs):
+                for k, v in sm.items():
+                    f = SUBMUSCLE_SCHEMA.get(k)
+                    if f is None:
+                        raise InputError(f"anatomy.submuscles[{j}].{k}", "unknown key",
+                                         ", ".join(SUBMUSCLE_SCHEMA))
+                    sm[k] = f.check(f"anatomy.submuscles[{j}].{k}", v)
+                for k in ("n_units", "mean_innervation_ratio"):
+                    if k not in sm:
+                        raise InputError(f"anatomy.submuscles[{j}].{k}", "missing")
+        elif "anatomy" in self and "n_units" not in self["anatomy"] and "table" not in self["anatomy"]:
+            raise InputError("anatomy.n_units", "missing (or give anatomy.submuscles)")
+        fr = self.get("anatomy", {}).get("type_fractions")
+        if fr is not None:
+            missing = [t for t in TYPES if t not in fr]
+            if missing:
+                raise InputError("anatomy.type_fractions", f"missing {', '.join(missing)}",
+                                 "one value per type S, FR, FI, FF")
+            total = sum(fr[t] for t in TYPES)
+            if abs(total - 1.0) > 1e-6:
+                raise InputError("anatomy.type_fractions", f"sum to {total:g}, not 1",
+                                 "non-negative values summing to 1")
+        mech = self.get("mechanics", {})
+        cal = self.get("calcium", {})
+        for t in TYPES:
+            c = cal.get(t)
+            if c and c.get("U_c_umol_per_L", INF) <= c.get("U_r_umol_per_L", 0.0):
+                raise InputError(f"calcium.{t}.U_c_umol_per_L", "must exceed U_r_umol_per_L")
+        tw = self.get("twitch", {})
+        for t in TYPES:
+            c = tw.get(t)
+            if c and c.get("T_hr_s", INF) <= c.get("T_c_s", 0.0):
+                raise InputError(f"twitch.{t}.T_hr_s", "must exceed T_c_s")
+
+
+def _read_toml_resource(name: str) -> dict:
+    try:
+        text = resources.files("neuromech.presets").joinpath(f"{name}.toml").read_text()
+    except FileNotFoundError:
+        raise InputError("preset", f"unknown preset {name!r}", ", ".join(list_presets())) from None
+    return tomllib.loads(text)
+
+
+def list_presets() -> list[str]:
+    """Names of the bundled presets."""
+    files = resources.files("neuromech.presets").iterdir()
+    return sorted(f.name[:-5] for f in files if f.name.endswith(".toml") and not f.name.startswith("_"))
+
+
+def preset_description(name: str) -> str:
+    return _read_toml_resource(name).get("description", "")
+
+
+def load_preset(name: str, overrides: Mapping[str, Any] | None = None) -> Parameters:
+    """The bundled preset ``name`` (see :func:`list_presets`), with optional dotted overrides."""
+    if name not in list_presets():
+        raise InputError("preset", f"unknown preset {name!r}", ", ".join(list_presets()))
+    data = _deep_merge(_read_toml_resource("_base"), _read_toml_resource(name))
+    p = Parameters(data, name=name)
+    return p.override(overrides) if overrides else p
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """``"mechanics.F_max_N=350"`` -> ``("mechanics.F_max_N", 350.0)`` (value parsed as TOML)."""
+    if "=" not in text:
+        raise InputError("--set", f"expected section.key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # bare strings (file paths) stay strings
+    return key, value
+
+
+def merge(base: Mapping, over: Mapping) -> dict:
+    """Deep merge of two nested dicts (``over`` wins)."""
+    return _deep_merge(dict(base), over)
+
+
+def iter_types() -> Iterable[tuple[int, str]]:
+    return enumerate(TYPES)

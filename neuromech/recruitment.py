@@ -1,0 +1,288 @@
+"""Motor-unit recruitment: voluntary (eq 1-2, size principle, onion skin) and evoked (eq 3-4).
+
+Both produce :class:`~neuromech.spikes.SpikeTrains`. Drives are in % MVC, intensities in mA, pulse
+widths in us, times in s.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .anatomy import Muscle
+from .errors import InputError
+from .parameters import Parameters
+from .spikes import SpikeTrains
+
+
+# ----------------------------------------------------------------------------- voluntary
+
+def thresholds(n_units: int, a: float, RR_percent: float) -> np.ndarray:
+    """RTE_i of eq 1 (% MVC), i = 1..N; RTE_N = RR. Shape (N,)."""
+    i = np.arange(1, n_units + 1, dtype=float)
+    return (a * i / n_units) * np.exp(i * np.log(RR_percent / a) / n_units)
+
+
+def peak_rates(rte: np.ndarray, PFR_1_Hz: float, PFRD_Hz: float) -> np.ndarray:
+    """PFR_i = PFR_1 - PFRD RTE_i / RTE_N (eq 2), Hz."""
+    return PFR_1_Hz - PFRD_Hz * rte / rte[-1]
+
+
+def firing_rates(E_percent, rte: np.ndarray, pfr: np.ndarray, Fr_min_Hz: float) -> np.ndarray:
+    """Fr_i(E) of eq 2 (Hz), 0 below threshold, capped at PFR_i. Shape (N,) + shape(E)."""
+    E = np.asarray(E_percent, dtype=float)
+    r, p = rte.reshape(rte.shape + (1,) * E.ndim), pfr.reshape(pfr.shape + (1,) * E.ndim)
+    g = (p - Fr_min_Hz) / (100.0 - r)
+    fr = np.minimum(g * (E - r) + Fr_min_Hz, p)
+    return np.where(E >= r, fr, 0.0)
+
+
+@dataclass(frozen=True)
+class Drive:
+    """Excitatory drive E(t) in % MVC, piecewise linear through (time_s, percent) knots."""
+
+    time_s: np.ndarray
+    percent: np.ndarray
+
+    def __post_init__(self):
+        t, e = np.asarray(self.time_s, float), np.asarray(self.percent, float)
+        if t.ndim != 1 or t.size < 2 or t.shape != e.shape:
+            raise InputError("input.drive", "needs >= 2 (time_s, percent) points of equal length")
+        if np.any(~np.isfinite(t)) or np.any(~np.isfinite(e)):
+            raise InputError("input.drive", "NaN or infinite value", "finite values")
+        if np.any(np.diff(t) <= 0):
+            raise InputError("input.drive.time_s", "not strictly increasing", "increasing times")
+        if t[0] < 0:
+            raise InputError("input.drive.time_s", f"negative time {t[0]:g}", ">= 0")
+        if e.min() < 0 or e.max() > 100:
+            raise InputError("input.drive.percent", f"value {e.min() if e.min() < 0 else e.max():g} out of range",
+                             "[0, 100] % MVC")
+        object.__setattr__(self, "time_s", t)
+        object.__setattr__(self, "percent", e)
+
+    @classmethod
+    def ramp_plateau_ramp(cls, level_percent: float, ramp_up_s: float = 1.0, plateau_s: float = 3.0,
+                          ramp_down_s: float = 1.0, onset_s: float = 0.0, rest_after_s: float = 0.0) -> "Drive":
+        """0 -> level over ``ramp_up_s``, held ``plateau_s``, back to 0 over ``ramp_down_s``."""
+        if not 0 <= level_percent <= 100:
+            raise InputError("input.level_percent", f"{level_percent:g} out of range", "[0, 100]")
+        for name, v in (("input.ramp_up_s", ramp_up_s), ("input.ramp_down_s", ramp_down_s)):
+            if not v > 0:
+                raise InputError(name, f"{v:g} <= 0", "> 0")
+        for name, v in (("input.plateau_s", plateau_s), ("input.onset_s", onset_s),
+                        ("input.rest_after_s", rest_after_s)):
+            if not v >= 0:
+                raise InputError(name, f"{v:g} < 0", ">= 0")
+        t = [0.0, onset_s, onset_s + ramp_up_s, onset_s + ramp_up_s + plateau_s,
+             onset_s + ramp_up_s + plateau_s + ramp_down_s]
+        e = [0.0, 0.0, level_percent, level_percent, 0.0]
+        if rest_after_s > 0:
+            t.append(t[-1] + rest_after_s)
+            e.append(0.0)
+        if onset_s == 0:
+            t, e = t[1:], e[1:]
+        return cls(np.array(t), np.array(e))
+
+    @property
+    def end_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def __call__(self, t) -> np.ndarray:
+        """E(t), held at its last value after the last knot."""
+        return np.interp(t, self.time_s, self.percent)
+
+
+def active_intervals(drive: Drive, rte: np.ndarray, t_end: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where E(t) >= RTE_i: (unit, start_s, stop_s) arrays, one row per interval, up to ``t_end``."""
+    t, e = drive.time_s, drive.percent
+    if t_end > t[-1]:
+        t, e = np.append(t, t_end), np.append(e, e[-1])
+    units, starts, stops = [], [], []
+    for lo in range(0, rte.size, 256):  # blocks of units bound the memory of the (units x knots) table
+        thr = rte[lo:lo + 256, None]
+        above = e[None, :] >= thr
+        d = e[None, :] - thr
+        # crossing instant on each segment (linear interpolation), used where the sign changes
+        de = np.diff(e)[None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tc = t[:-1][None, :] + np.where(de != 0, -d[:, :-1] / de, 0.0) * np.diff(t)[None, :]
+        up = ~above[:, :-1] & above[:, 1:]
+        down = above[:, :-1] & ~above[:, 1:]
+        for r in range(thr.shape[0]):
+            s = list(tc[r, up[r]])
+            f = list(tc[r, down[r]])
+            if above[r, 0]:
+                s.insert(0, t[0])
+            if above[r, -1]:
+                f.append(t[-1])
+            for a, b in zip(s, f):
+                if b > a and a < t_end:
+                    units.append(lo + r)
+                    starts.append(a)
+                    stops.append(min(b, t_end))
+    return np.array(units, dtype=np.int64), np.array(starts), np.array(stops)
+
+
+def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, duration_s: float,
+                           seed: int = 0) -> SpikeTrains:
+    """Firing times of every unit under drive E(t) (eq 1-2).
+
+    A unit fires from the instant E(t) reaches its threshold; each inter-spike interval is drawn
+    at the previous spike as ``max(1/Fr * (1 + cv * z), refractory_s)``, z ~ N(0, 1) (cv = 0 gives a
+    regular train). A unit stops the moment E(t) falls below its threshold: a spike that would
+    come after that instant is dropped. Seeded: same seed, same trains.
+    """
+    if not duration_s > 0:
+        raise InputError("simulation.duration_s", f"{duration_s:g} <= 0", "> 0")
+    v = params["voluntary"]
+    rte = thresholds(muscle.n_units, v["a"], v["RR_percent"])
+    pfr = peak_rates(rte, v["PFR_1_Hz"], v["PFRD_Hz"])
+    unit, t, stop = active_intervals(drive, rte, duration_s)
+    rng = np.random.default_rng(seed)
+    out_u, out_t = [], []
+    live = np.ones(unit.size, dtype=bool)
+    while live.any():
+        idx = np.flatnonzero(live)
+        out_u.append(unit[idx])
+        out_t.append(t[idx])
+        E = drive(t[idx])
+        r, p = rte[unit[idx]], pfr[unit[idx]]
+        fr = np.minimum((p - v["Fr_min_Hz"]) / (100.0 - r) * (E - r) + v["Fr_min_Hz"], p)
+        fr = np.maximum(fr, v["Fr_min_Hz"])  # E(t) == RTE_i to rounding at the crossing instant
+        z = rng.standard_normal(idx.size) if v["isi_cv"] > 0 else 0.0
+        isi = np.maximum((1.0 + v["isi_cv"] * z) / fr, v["refractory_s"])
+        t[idx] = t[idx] + isi
+        live[idx] = t[idx] < stop[idx]
+    if out_u:
+        u_all, t_all = np.concatenate(out_u), np.concatenate(out_t)
+    else:
+        u_all, t_all = np.empty(0, dtype=np.int64), np.empty(0)
+    return SpikeTrains.from_pairs(u_all, t_all, muscle.n_units)
+
+
+# ----------------------------------------------------------------------------- evoked
+
+def recruitment_fraction(x, x_max: float, c1: float, c2: float, c3: float) -> np.ndarray:
+    """alpha of eq 3 (x = pulse width) or eq 4 (x = intensity), clipped to [0, 1]."""
+    x = np.asarray(x, dtype=float)
+    return np.clip(c1 / (1.0 + np.exp(c2 * (c3 - x / x_max))), 0.0, 1.0)
+
+
+def recruited_count(muscle: Muscle, alpha) -> np.ndarray:
+    """How many units (largest first) a recruited fraction ``alpha`` of fibres means.
+
+    Rounding rule: the count k whose cumulative fibre share (largest units first) is nearest to
+    alpha; a tie goes to the smaller k. So the recruited share is within half of the marginal unit's
+    share of alpha. Shape of ``alpha``.
+    """
+    share_desc = muscle.share[::-1]
+    cum = np.concatenate([[0.0], np.cumsum(share_desc)])
+    a = np.asarray(alpha, dtype=float)
+    k = np.searchsorted(cum, a, side="left")  # first k with cum[k] >= a
+    k = np.clip(k, 1, muscle.n_units)
+    lower_closer = (a - cum[k - 1]) <= (cum[k] - a)
+    return np.where(lower_closer, k - 1, k)
+
+
+@dataclass(frozen=True)
+class Train:
+    """A stimulation train: pulses at onset + j/f, j = 0, 1, ... while < onset + duration."""
+
+    onset_s: float
+    duration_s: float
+    frequency_Hz: float
+    intensity_mA: float | None = None
+    pulse_width_us: float | None = None
+
+    def pulse_times(self) -> np.ndarray:
+        n = int(np.floor(self.duration_s * self.frequency_Hz + 1e-9))
+        n = max(n, 1)
+        return self.onset_s + np.arange(n) / self.frequency_Hz
+
+
+@dataclass(frozen=True)
+class Stimulation:
+    """Electrical stimulation: every pulse's time (s) and its intensity (mA) or pulse width (us)."""
+
+    time_s: np.ndarray
+    intensity_mA: np.ndarray | None = None
+    pulse_width_us: np.ndarray | None = None
+
+    @classmethod
+    def from_trains(cls, trains: Sequence[Train], params: Parameters) -> "Stimulation":
+        if not trains:
+            raise InputError("input.trains", "no train given", ">= 1 train")
+        times, inten, pw = [], [], []
+        use_pw = trains[0].pulse_width_us is not None
+        for j, tr in enumerate(trains):
+            f = f"input.trains[{j}]"
+            if not tr.onset_s >= 0:
+                raise InputError(f + ".onset_s", f"{tr.onset_s:g} < 0", ">= 0")
+            if not tr.duration_s > 0:
+                raise InputError(f + ".duration_s", f"{tr.duration_s:g} <= 0", "> 0")
+            if not tr.frequency_Hz > 0:
+                raise InputError(f + ".frequency_Hz", f"{tr.frequency_Hz:g} <= 0", "> 0")
+            if (tr.intensity_mA is None) == (tr.pulse_width_us is None):
+                raise InputError(f, "give exactly one of intensity_mA or pulse_width_us")
+            if (tr.pulse_width_us is not None) != use_pw:
+                raise InputError(f, "mixes intensity and pulse-width trains")
+            p = tr.pulse_times()
+            times.append(p)
+            val = tr.pulse_width_us if use_pw else tr.intensity_mA
+            (pw if use_pw else inten).append(np.full(p.size, float(val)))
+        t = np.concatenate(times)
+        order = np.argsort(t, kind="stable")
+        vals = np.concatenate(pw if use_pw else inten)[order]
+        st = cls(t[order], None if use_pw else vals, vals if use_pw else None)
+        st.validate(params)
+        return st
+
+    @classmethod
+    def from_pulses(cls, time_s, intensity_mA=None, pulse_width_us=None, params: Parameters | None = None) -> "Stimulation":
+        t = np.asarray(time_s, dtype=float)
+        st = cls(t, None if intensity_mA is None else np.asarray(intensity_mA, float) * np.ones_like(t),
+                 None if pulse_width_us is None else np.asarray(pulse_width_us, float) * np.ones_like(t))
+        if params is not None:
+            st.validate(params)
+        return st
+
+    def validate(self, params: Parameters) -> None:
+        t = self.time_s
+        if t.size < 1:
+            raise InputError("input.pulses", "no pulse", ">= 1 pulse")
+        if np.any(~np.isfinite(t)) or np.any(t < 0):
+            raise InputError("input.pulses.time_s", "NaN or negative pulse time", "finite times >= 0")
+        if np.any(np.diff(t) < 0):
+            raise InputError("input.pulses.time_s", "not sorted", "non-decreasing times")
+        s = params["stimulation"]
+        if (self.intensity_mA is None) == (self.pulse_width_us is None):
+            raise InputError("input.pulses", "give intensities or pulse widths")
+        if self.intensity_mA is not None:
+            x, name, hi = self.intensity_mA, "intensity_mA", s["i_max_mA"]
+            key = "stimulation.i_max_mA"
+        else:
+            x, name, hi = self.pulse_width_us, "pulse_width_us", s["pw_max_us"]
+            key = "stimulation.pw_max_us"
+        if np.any(~np.isfinite(x)) or np.any(x < 0) or np.any(x > hi):
+            bad = x[~np.isfinite(x) | (x < 0) | (x > hi)][0]
+            raise InputError(f"input.{name}", f"{bad:g} out of range", f"[0, {hi:g}] ({key})")
+
+    def alpha(self, params: Parameters) -> np.ndarray:
+        """Recruited fibre fraction of every pulse (eq 3 or 4)."""
+        s = params["stimulation"]
+        if self.intensity_mA is not None:
+            return recruitment_fraction(self.intensity_mA, s["i_max_mA"], s["c1"], s["c2"], s["c3"])
+        return recruitment_fraction(self.pulse_width_us, s["pw_max_us"], s["c1"], s["c2"], s["c3"])
+
+    def spike_trains(self, muscle: Muscle, params: Parameters) -> SpikeTrains:
+        """Every recruited unit (largest first, :func:`recruited_count`) fires at each pulse."""
+        k = recruited_count(muscle, self.alpha(params))
+        n = muscle.n_units
+        units = np.concatenate([np.arange(n - kk, n) for kk in k]) if k.sum() else np.empty(0, int)
+        times = np.repeat(self.time_s, k)
+        return SpikeTrains.from_pairs(units, times, n)
+
+    @property
+    def end_s(self) -> float:
+        return float(self.time_s.max())

@@ -1,0 +1,138 @@
+"""Simulation results: muscle-level time series, per type, optionally per unit; CSV and plots."""
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from .parameters import TYPES
+
+#: Column order of the hill model's CSV (the CLI contract).
+HILL_COLUMNS = ("time_s", "force_N", "tendon_force_N", "stiffness_N_per_m", "strain",
+                "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N",
+                "active_fraction", "relaxing_fraction", "relaxed_fraction")
+TWITCH_COLUMNS = ("time_s", "force_N", "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N")
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (no half-written file)."""
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=d)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_savefig(fig, path: str | os.PathLike, **kw) -> None:
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    ext = os.path.splitext(path)[1] or ".png"
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=d)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, **kw)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class Result:
+    """Time series of one simulation.
+
+    ``series`` maps a column name (see :data:`HILL_COLUMNS` / :data:`TWITCH_COLUMNS`) to an array of
+    shape (T,). ``per_unit`` (optional) maps a name (``"force_N"``, ``"stiffness_N_per_m"``) to an
+    array (N, T). ``info`` holds run metadata (scheme, step, wall time, groups).
+    """
+
+    model: str
+    series: dict[str, np.ndarray]
+    per_unit: dict[str, np.ndarray] | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return HILL_COLUMNS if self.model == "hill" else TWITCH_COLUMNS
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.series[key]
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.series["time_s"]
+
+    @property
+    def force_N(self) -> np.ndarray:
+        return self.series["force_N"]
+
+    def force_by_type(self) -> dict[str, np.ndarray]:
+        return {t: self.series[f"force_{t}_N"] for t in TYPES}
+
+    def to_array(self) -> np.ndarray:
+        return np.column_stack([self.series[c] for c in self.columns])
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write the columns with a header, atomically."""
+        import io
+
+        buf = io.StringIO()
+        np.savetxt(buf, self.to_array(), delimiter=",", header=",".join(self.columns),
+                   comments="", fmt="%.10g")
+        atomic_write_text(path, buf.getvalue())
+
+    def window(self, t0: float, t1: float) -> "Result":
+        m = (self.time_s >= t0) & (self.time_s <= t1)
+        pu = None if self.per_unit is None else {k: v[:, m] for k, v in self.per_unit.items()}
+        return Result(self.model, {k: v[m] for k, v in self.series.items()}, pu, dict(self.info))
+
+    def plot(self, path: str | os.PathLike | None = None, title: str | None = None):
+        """Force (total and per type) and, for the hill model, stiffness, strain and states."""
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        t = self.time_s
+        rows = 1 if self.model == "twitch" else 4
+        fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True, squeeze=False)
+        axes = axes[:, 0]
+        ax = axes[0]
+        ax.plot(t, self.series["force_N"], "k", lw=1.2, label="muscle F_c" if self.model == "hill" else "muscle")
+        if self.model == "hill":
+            ax.plot(t, self.series["tendon_force_N"], "0.5", lw=0.8, ls="--", label="tendon F_e")
+        for typ in TYPES:
+            ax.plot(t, self.series[f"force_{typ}_N"], lw=0.8, label=typ)
+        ax.set_ylabel("force (N)")
+        ax.legend(fontsize=7, ncol=3)
+        if self.model == "hill":
+            axes[1].plot(t, self.series["stiffness_N_per_m"] / 1e3, "C4")
+            axes[1].set_ylabel("k_c (N/mm)")
+            axes[2].plot(t, self.series["strain"], "C5")
+            axes[2].set_ylabel("strain eps_c")
+            for c, lab in (("active_fraction", "active"), ("relaxing_fraction", "relaxing"),
+                           ("relaxed_fraction", "relaxed")):
+                axes[3].plot(t, self.series[c], label=lab)
+            axes[3].set_ylabel("fibre fraction")
+            axes[3].legend(fontsize=7)
+        axes[-1].set_xlabel("time (s)")
+        if title:
+            axes[0].set_title(title)
+        fig.tight_layout()
+        if path is not None:
+            atomic_savefig(fig, path, dpi=120)
+            plt.close(fig)
+        return fig

@@ -1,0 +1,229 @@
+"""Forward simulation of the hill-type MU model: spike trains -> calcium -> mechanics -> Result.
+
+Units are grouped before integration: units of one type that share a spike train obey the same
+linear equations in (k_c,i, F_c,i) given the muscle strain (eq 23 with the per-unit stiffness
+reading), so their sum is carried by one state pair with their total fibre share (``lump=True``;
+under FES all recruited units of a type share their train). The only term that is not linear is
+the window omega(F_c,i) > 1e-4 N, which a lumped group applies to its summed force: it differs
+from the per-unit model only while a unit's force is within 1e-4 N of zero. ``lump=False`` gives
+every unit its own states (the reference); silent units never leave rest and are skipped.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import calcium as cal
+from . import kernel, scheme
+from .anatomy import Muscle
+from .errors import InputError
+from .mechanics import MechanicsParams
+from .parameters import TYPES, Parameters
+from .result import Result
+from .spikes import SpikeTrains
+
+
+@dataclass(frozen=True)
+class Groups:
+    """Units integrated together. Arrays (G,) sorted by type; ``members`` lists unit indices."""
+
+    type_index: np.ndarray
+    weight: np.ndarray          # total fibre share of the group
+    spikes: SpikeTrains         # one train per group
+    members: list[np.ndarray]
+    silent_share: float         # fibre share of units that never fire
+
+    @property
+    def n(self) -> int:
+        return int(self.type_index.size)
+
+
+def build_groups(muscle: Muscle, spikes: SpikeTrains, lump: bool = True) -> Groups:
+    if spikes.n_units != muscle.n_units:
+        raise InputError("input.spikes", f"{spikes.n_units} trains for a muscle of {muscle.n_units} units",
+                         f"{muscle.n_units} trains")
+    share = muscle.share
+    counts = spikes.counts()
+    firing = np.flatnonzero(counts > 0)
+    keys: dict = {}
+    for i in firing:
+        key = (int(muscle.type_index[i]), spikes.unit(i).tobytes()) if lump else (int(muscle.type_index[i]), int(i))
+        keys.setdefault(key, []).append(i)
+    # sort by type, then by first member (deterministic order)
+    items = sorted(keys.items(), key=lambda kv: (kv[0][0], kv[1][0]))
+    type_index = np.array([k[0] for k, _ in items], dtype=int)
+    members = [np.array(v, dtype=int) for _, v in items]
+    weight = np.array([share[m].sum() for m in members])
+    trains = SpikeTrains.from_lists([spikes.unit(m[0]) for m in members]) if members else SpikeTrains.silent(1)
+    silent = float(share[counts == 0].sum())
+    return Groups(type_index, weight, trains, members, silent)
+
+
+def _events(groups: Groups, params: Parameters, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(global step, group, filter increments (n, 6)) of every spike arrival, sorted by step."""
+    tau_D = params["calcium"]["tau_D_s"]
+    cts = cal.calcium_types(params)
+    g_of = groups.spikes.unit_index()
+    t_a = groups.spikes.times + tau_D
+    # step n covers (n dt, (n+1) dt]; the spike's contribution is counted at the step's end
+    n = np.maximum(np.ceil(t_a / dt - 1e-9).astype(np.int64) - 1, 0)
+    elapsed = (n + 1) * dt - t_a
+    w = np.empty((t_a.size, 6))
+    for ti, ct in enumerate(cts):
+        m = groups.type_index[g_of] == ti
+        w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s)
+    order = np.lexsort((g_of, n))
+    return n[order], g_of[order], w[order]
+
+
+def _group_table(groups: Groups, muscle: Muscle, params: Parameters, dt: float, n_cap: int) -> np.ndarray:
+    cts = cal.calcium_types(params)
+    tol = params["calcium"]["relaxed_tolerance_umol_per_L"]
+    P = np.zeros((len(scheme.GROUP_PARAMS), n_cap))
+    types = np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)])
+    w = np.concatenate([groups.weight, np.zeros(n_cap - groups.n)])
+    for ti, ct in enumerate(cts):
+        m = types == ti
+        P[0:6, m] = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * dt)[:, None]
+        P[6, m], P[7, m], P[8, m] = ct.U_r, ct.R, ct.U_c
+    P[9] = muscle.k_max_N_per_m * w
+    P[10] = muscle.F_max_N * w
+    P[11] = tol
+    return P
+
+
+def muscle_parameter_vector(params: Parameters, dt: float) -> np.ndarray:
+    mp = MechanicsParams.from_parameters(params)
+    return np.array([mp.k_s1, mp.lam, mp.m, mp.L_c0, mp.eps0, mp.a, mp.b, mp.omega_thr, dt])
+
+
+def rest_state(params: Parameters) -> np.ndarray:
+    """Muscle state at rest: eps = eps_c^0, everything else 0 (eq 22)."""
+    mp = MechanicsParams.from_parameters(params)
+    return np.array([mp.eps0, 0.0, 0.0, 0.0, 0.0])
+
+
+def check_times(duration_s: float, dt_s: float, output_dt_s: float | None) -> int:
+    if not (isinstance(duration_s, (int, float)) and np.isfinite(duration_s) and duration_s > 0):
+        raise InputError("simulation.duration_s", f"{duration_s!r} <= 0 or not finite", "> 0")
+    if not (isinstance(dt_s, (int, float)) and np.isfinite(dt_s) and 0 < dt_s <= 0.01):
+        raise InputError("simulation.dt_s", f"{dt_s!r} out of range", "(0, 0.01] s")
+    if output_dt_s is None:
+        return 1
+    if not (np.isfinite(output_dt_s) and output_dt_s > 0):
+        raise InputError("simulation.output_dt_s", f"{output_dt_s!r} <= 0", "> 0, a multiple of dt_s")
+    r = output_dt_s / dt_s
+    if abs(r - round(r)) > 1e-6 * r or round(r) < 1:
+        raise InputError("simulation.output_dt_s", f"{output_dt_s:g} is not a multiple of dt_s={dt_s:g}",
+                         "a whole multiple of dt_s")
+    return int(round(r))
+
+
+def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s: float,
+             dt_s: float | None = None, output_dt_s: float | None = 1e-3, lump: bool = True,
+             per_unit: bool = False, chunk_steps: int = 1000) -> Result:
+    """Simulate the hill-type model for ``duration_s`` seconds from rest.
+
+    ``dt_s``: integration step (default ``params["simulation"]["dt_s"]``, 0.1 ms);
+    ``output_dt_s``: spacing of the returned samples (a multiple of dt; None = every step).
+    ``per_unit=True`` also returns per-unit force and stiffness, shape (N, T), at the samples.
+    Returns a :class:`Result` with the columns of :data:`neuromech.result.HILL_COLUMNS`.
+    """
+    t_wall = time.perf_counter()
+    dt = float(params["simulation"]["dt_s"] if dt_s is None else dt_s)
+    rec_every = check_times(duration_s, dt, output_dt_s)
+    groups = build_groups(muscle, spikes, lump)
+    n_steps = int(np.ceil(duration_s / dt - 1e-9))
+    n_steps = -(-n_steps // rec_every) * rec_every
+    M = rec_every * max(1, int(round(chunk_steps / rec_every)))
+    if per_unit:
+        M = rec_every  # one record per call, so the unit states can be read at every sample
+    M = min(M, n_steps)
+    n_chunks = -(-n_steps // M)
+    n_cap = kernel.round_up(max(groups.n, 1), 16)
+    ev_n, ev_g, ev_w = _events(groups, params, dt)
+    keep = ev_n < n_chunks * M
+    ev_n, ev_g, ev_w = ev_n[keep], ev_g[keep], ev_w[keep]
+    chunk_of = ev_n // M
+    bounds = np.searchsorted(chunk_of, np.arange(n_chunks + 1))
+    e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if ev_n.size else 1)
+    shape = kernel.KernelShape(n_cap, e_cap, M, rec_every)
+    f = kernel.get_kernel(shape)
+    t_built = time.perf_counter()
+
+    P = _group_table(groups, muscle, params, dt, n_cap).ravel()
+    mp = muscle_parameter_vector(params, dt)
+    ts = np.searchsorted(np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)]),
+                         np.arange(5), side="left").astype(float)
+    ts[4] = n_cap
+    X = np.zeros(8 * n_cap)
+    mus = rest_state(params)
+    ev = np.zeros((8, e_cap))
+    records = []
+    unit_F, unit_k = [], []
+    for c in range(n_chunks):
+        lo, hi = bounds[c], bounds[c + 1]
+        k = hi - lo
+        ev[:] = 0.0
+        ev[0, :k] = ev_n[lo:hi] - c * M
+        ev[1, :k] = ev_g[lo:hi]
+        ev[2:, :k] = ev_w[lo:hi].T
+        out = f(mus, X, P, mp, ev.ravel(), float(k), ts)
+        mus = out[0].full().ravel()
+        X = out[1].full().ravel()
+        records.append(out[2].full().reshape(-1, len(kernel.RECORD)))
+        if per_unit:
+            Xs = X.reshape(8, n_cap)
+            unit_k.append(Xs[6, :groups.n].copy())
+            unit_F.append(Xs[7, :groups.n].copy())
+    rec = np.concatenate(records)[: n_steps // rec_every]
+    wall = time.perf_counter() - t_wall
+    if not np.all(np.isfinite(rec)):
+        raise FloatingPointError("simulation produced non-finite values; reduce simulation.dt_s")
+    res = _result_from_records(rec, groups, muscle, params, dt * rec_every)
+    if per_unit:
+        res.per_unit = _per_unit(np.array(unit_F).T, np.array(unit_k).T, groups, muscle)
+    res.info.update(scheme="strang-split exponential (neuromech.scheme), fixed step", dt_s=dt,
+                    output_dt_s=dt * rec_every, n_groups=groups.n, lumped=lump,
+                    n_units=muscle.n_units, n_spikes=int(spikes.times.size),
+                    build_s=t_built - t_wall, wall_s=wall, kernel=shape.__dict__)
+    return res
+
+
+def _result_from_records(rec: np.ndarray, groups: Groups, muscle: Muscle, params: Parameters,
+                         out_dt: float) -> Result:
+    T = rec.shape[0]
+    eps0 = rest_state(params)[0]
+    time_s = np.arange(T + 1) * out_dt
+    col = {name: np.concatenate([[0.0], rec[:, j]]) for j, name in enumerate(kernel.RECORD)}
+    col["eps"][0] = eps0
+    active = col["active"] / muscle.F_max_N
+    relaxed = col["relaxed"] / muscle.F_max_N + groups.silent_share
+    relaxed[0] = 1.0
+    series = {
+        "time_s": time_s,
+        "force_N": col["F_c"],
+        "tendon_force_N": col["F_e"],
+        "stiffness_N_per_m": col["k_c"],
+        "strain": col["eps"],
+        **{f"force_{t}_N": col[f"F_{t}"] for t in TYPES},
+        "active_fraction": active,
+        "relaxing_fraction": np.clip(1.0 - active - relaxed, 0.0, 1.0),
+        "relaxed_fraction": relaxed,
+    }
+    return Result("hill", series)
+
+
+def _per_unit(Fg: np.ndarray, kg: np.ndarray, groups: Groups, muscle: Muscle) -> dict[str, np.ndarray]:
+    """Per-unit (N, T) force and stiffness; a lumped group's is split by fibre share (linearity)."""
+    T = Fg.shape[1] + 1
+    F = np.zeros((muscle.n_units, T))
+    k = np.zeros((muscle.n_units, T))
+    share = muscle.share
+    for gi, mem in enumerate(groups.members):
+        frac = share[mem] / groups.weight[gi]
+        F[mem, 1:] = frac[:, None] * Fg[gi][None, :]
+        k[mem, 1:] = frac[:, None] * kg[gi][None, :]
+    return {"force_N": F, "stiffness_N_per_m": k}
