@@ -1,1 +1,38 @@
-"""neuromech"""
+"""neuromech: the multiscale Hill-type motor-unit muscle model (CasADi), simulated fast.
+
+The flow, one module a stage::
+
+    parameters (presets, TOML)  ->  Muscle (anatomy)  ->  spike trains (recruitment / loaders)
+        ->  calcium (eq 5-8)  ->  mechanics (eq 9-26)  ->  Result (to_csv, plot)
+
+Quick start::
+
+    import neuromech as nm
+    p = nm.load_preset("fusion_M1")
+    muscle = nm.Muscle.from_parameters(p)
+    stim = nm.Stimulation.from_trains([nm.Train(onset_s=0.02, duration_s=1.0, frequency_Hz=50,
+                                                 intensity_mA=3.15)], p)
+    result = nm.simulate(muscle, stim.spike_trains(muscle, p), p, duration_s=1.5)
+    result.to_csv("force.csv"); result.plot("force.png")
+"""
+from .anatomy import Muscle
+from .errors import InputError, SolverError
+from .parameters import TYPES, Parameters, list_presets, load_preset
+from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
+from .result import Result
+from .simulate import simulate
+from .spikes import SpikeTrains
+
+__all__ = [
+    "Muscle", "InputError", "SolverError", "TYPES", "Parameters", "list_presets", "load_preset",
+    "Drive", "Stimulation", "Train", "voluntary_spike_trains", "Result", "simulate", "SpikeTrains",
+    "simulate_twitch",
+]
+__version__ = "0.1.0"
+
+
+def simulate_twitch(*args, **kwargs):
+    """The twitch-convolution model (eq 27-28); see :func:`neuromech.twitch.simulate_twitch`."""
+    from .twitch import simulate_twitch as _st
+
+    return _st(*args, **kwargs)

@@ -93,28 +93,32 @@ def force_length(eps, b):
     return ca.exp(-eps * eps / b)
 
 
-def unit_linear_form(u, alpha_u, F, eps, eps_dot, k_max_i, F_max_i, mp: MechanicsParams,
+def unit_linear_form(u, alpha_u, F, fl, eps_dot, abs_eps_dot, k_max_i, F_max_i, mp: MechanicsParams,
                      sw: Switches = EXACT):
     """Eq 23-24 for one unit written as a linear system in (k_c,i, F_c,i):
 
-        dk/dt = -r k + s_k,        dF/dt = -r F + s_F + c k,
+        dk/dt = -(r_u + r_v) k + s_k,        dF/dt = -(r_u + r_v) F + s_F + c k,
 
-    with r = u + a |eps_dot| (1/s), s_k = alpha u k_max,i f_l (N/m/s), s_F = alpha u F_max,i f_l
-    (N/s), c = omega(F) L_c0 eps_dot (m/s). Returns (r, s_k, s_F, c). ``alpha_u`` is alpha_i u_i,
-    the activation-weighted calcium (the source uses Pi_c,i U_c,i = u_i, module docstring); the
-    fixed-step scheme passes its step average.
+    with r_u = u (1/s), r_v = a |eps_dot| (1/s), s_k = alpha u k_max,i f_l (N/m/s),
+    s_F = alpha u F_max,i f_l (N/s), c = omega(F) L_c0 eps_dot (m/s). Returns (r_u, r_v, s_k, s_F, c).
+
+    ``alpha_u`` is alpha_i u_i, the activation-weighted calcium (the source uses
+    Pi_c,i U_c,i = u_i, module docstring); a fixed-step scheme passes its step average. The
+    muscle-level factors ``fl = force_length(eps)`` and ``abs_eps_dot = sw.abs(eps_dot)`` are
+    arguments so that they are computed once per step, not once per unit.
     """
-    fl = force_length(eps, mp.b)
-    r = u + mp.a * sw.abs(eps_dot)
+    r_v = mp.a * abs_eps_dot
     s_k = alpha_u * k_max_i * fl
     s_F = alpha_u * F_max_i * fl
     c = sw.window(F, mp.omega_thr) * mp.L_c0 * eps_dot
-    return r, s_k, s_F, c
+    return u, r_v, s_k, s_F, c
 
 
 def unit_rhs(k, F, u, alpha, eps, eps_dot, k_max_i, F_max_i, mp: MechanicsParams, sw: Switches = EXACT):
     """(dk_c,i/dt, dF_c,i/dt) of eq 23."""
-    r, s_k, s_F, c = unit_linear_form(u, alpha * u, F, eps, eps_dot, k_max_i, F_max_i, mp, sw)
+    r_u, r_v, s_k, s_F, c = unit_linear_form(u, alpha * u, F, force_length(eps, mp.b), eps_dot,
+                                             sw.abs(eps_dot), k_max_i, F_max_i, mp, sw)
+    r = r_u + r_v
     return -r * k + s_k, -r * F + s_F + c * k
 
 

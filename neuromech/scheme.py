@@ -38,72 +38,123 @@ def _mp_from(mpv) -> tuple[mech.MechanicsParams, object]:
                                 d["omega_thr"]), d["dt"]
 
 
-def _phi1(x):
-    """(1 - exp(-x)) / x, accurate near 0."""
-    return ca.if_else(x > 1e-4, (1.0 - ca.exp(-x)) / ca.fmax(x, 1e-300), 1.0 - x / 2.0 + x * x / 6.0)
+#: Largest r*dt for which the polynomials of :func:`_phi_taylor` are used (truncation < 2e-15).
+TAYLOR_X_MAX = 0.02
+_TAYLOR_DEGREE = 6
+
+
+def _fact(n: int) -> float:
+    out = 1.0
+    for i in range(2, n + 1):
+        out *= i
+    return out
+
+
+def _horner(x, coeffs):
+    p = coeffs[-1]
+    for c in coeffs[-2::-1]:
+        p = c + x * p
+    return p
+
+
+def _phi_taylor(x):
+    """(phi_1, psi) by their Taylor series to x^6, with
+    phi_1(x) = (1 - e^-x) / x = sum (-x)^m / (m+1)!,
+    psi(x) = (1 - e^-x - x e^-x) / x^2 = sum (-1)^m (m+1) x^m / (m+2)!;
+    truncation < x^7/8! (< 2e-15 for x <= TAYLOR_X_MAX). Polynomials, so the compiled unit loop
+    vectorises (libm's exp does not) and needs no division."""
+    n = _TAYLOR_DEGREE
+    phi1 = _horner(x, [(-1) ** m / _fact(m + 1) for m in range(n + 1)])
+    psi = _horner(x, [(-1) ** m * (m + 1) / _fact(m + 2) for m in range(n + 1)])
+    return phi1, psi
+
+
+def _phi_exact(x):
+    """(phi_1, psi) of :func:`_phi_taylor` for any x >= 0 (series below 1e-3, where the closed
+    forms cancel)."""
+    E = ca.exp(-x)
+    xs = ca.fmax(x, 1e-300)
+    small = x < 1e-3
+    phi1 = ca.if_else(small, 1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0, (1.0 - E) / xs)
+    psi = ca.if_else(small, 0.5 - x / 3.0 + x * x / 8.0 - x * x * x / 30.0, (1.0 - E - x * E) / (xs * xs))
+    return phi1, psi
 
 
 def active_integral(u0, u1, U_c):
-    """(fraction of the step with u >= U_c, step average of alpha*u), u linear over the step."""
+    """Step average of alpha*u (eq 6), u linear over the step: exact placement of a crossing.
+
+    The active part of the step is [lo, hi] (fractions of dt) with u(lo), u(hi) its end values.
+    """
     on0, on1 = u0 >= U_c, u1 >= U_c
-    du = ca.fmax(ca.fabs(u1 - u0), 1e-300)
-    frac = ca.if_else(ca.logic_and(on0, on1), 1.0,
-                      ca.if_else(on1, (u1 - U_c) / du, ca.if_else(on0, (u0 - U_c) / du, 0.0)))
-    # average of u over the active part times its length
-    u_lo = ca.if_else(ca.logic_and(on0, on1), u0, ca.if_else(on1, U_c, u0))
-    u_hi = ca.if_else(ca.logic_and(on0, on1), u1, ca.if_else(on1, u1, U_c))
-    return frac, frac * 0.5 * (u_lo + u_hi)
+    d = u1 - u0
+    theta = (U_c - u0) / ca.if_else(d == 0, 1.0, d)  # crossing instant; used only when it exists
+    lo = ca.if_else(on0, 0.0, ca.if_else(on1, theta, 0.0))
+    hi = ca.if_else(on1, 1.0, ca.if_else(on0, theta, 0.0))
+    u_lo = ca.if_else(on0, u0, U_c)
+    u_hi = ca.if_else(on1, u1, U_c)
+    return (hi - lo) * 0.5 * (u_lo + u_hi)
 
 
-def group_step_function(sw: mech.Switches = mech.EXACT) -> ca.Function:
+def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor") -> ca.Function:
+    """One step of one unit or lumped group. State: c (6 calcium filters), u (calcium at t_n),
+    k, F. ``exp_mode``: "taylor" (r dt <= TAYLOR_X_MAX, checked by the kernel) or "exact"."""
     c = ca.SX.sym("c", 6)
     inj = ca.SX.sym("inj", 6)
+    u0 = ca.SX.sym("u")
     k = ca.SX.sym("k")
     F = ca.SX.sym("F")
     gp = ca.SX.sym("gp", len(GROUP_PARAMS))
-    mid = ca.SX.sym("mid", 2)  # eps_h, eps_dot_h
+    mid = ca.SX.sym("mid", len(MID))
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
     g = dict(zip(GROUP_PARAMS, ca.vertsplit(gp)))
+    m = dict(zip(MID, ca.vertsplit(mid)))
     mp, dt = _mp_from(mpv)
     decay = ca.vertcat(*[g[f"d{j}"] for j in range(6)])
-    u0 = g["U_r"] + g["R"] * ca.sum1(c)
-    c1 = c * decay + inj
+    c1 = c * decay + inj                                  # eq 5, exact
     u1 = g["U_r"] + g["R"] * ca.sum1(c1)
-    _, alpha_u = active_integral(u0, u1, g["U_c"])
-    u_mean = 0.5 * (u0 + u1)
-    r, s_k, s_F, cc = mech.unit_linear_form(u_mean, alpha_u, F, mid[0], mid[1], g["k_max"], g["F_max"], mp, sw)
-    x = r * dt
-    E = ca.exp(-x)
-    dphi = dt * _phi1(x)
-    k_inf = s_k / ca.fmax(r, 1e-12)
-    k1 = E * k + s_k * dphi
-    F1 = E * F + (s_F + cc * k_inf) * dphi + cc * (k - k_inf) * dt * E
+    alpha_u = active_integral(u0, u1, g["U_c"])           # eq 6, step average
+    r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
+                                                   m["abs_eps_dot"], g["k_max"], g["F_max"], mp, sw)
+    x = (r_u + r_v) * dt
+    phi1, psi = _phi_taylor(x) if exp_mode == "taylor" else _phi_exact(x)
+    E = 1.0 - x * phi1                                    # exp(-r dt)
+    # exact solution of eq 23 over the step with frozen coefficients:
+    #   k(dt) = E k + s_k (1 - E)/r
+    #   F(dt) = E F + s_F (1 - E)/r + c int_0^dt e^{-r(dt-s)} k(s) ds
+    #         = E F + s_F (1 - E)/r + c (k dt E + s_k dt^2 psi)
+    k1 = E * k + s_k * dt * phi1
+    F1 = E * F + s_F * dt * phi1 + cc * (k * dt * E + s_k * dt * dt * psi)
     active1 = u1 >= g["U_c"]
     relaxed1 = ca.logic_and(u1 - g["U_r"] <= g["relaxed_tol"], ca.logic_not(active1))
-    return ca.Function("group_step", [c, inj, k, F, gp, mid, mpv],
-                       [c1, k1, F1, active1, relaxed1],
-                       ["c", "inj", "k", "F", "gp", "mid", "mp"],
-                       ["c1", "k1", "F1", "active1", "relaxed1"])
+    outs = [c1, u1, k1, F1, active1, relaxed1, x]
+    return ca.Function("group_step", [c, inj, u0, k, F, gp, mid, mpv], ca.cse(outs),
+                       ["c", "inj", "u", "k", "F", "gp", "mid", "mp"],
+                       ["c1", "u1", "k1", "F1", "active1", "relaxed1", "x"])
 
 
-def muscle_pre_function() -> ca.Function:
+#: What the muscle half-step hands to the units: strain and rate at mid-step, f_l, |eps_dot|.
+MID = ("eps", "eps_dot", "fl", "abs_eps_dot")
+
+
+def muscle_pre_function(sw: mech.Switches = mech.EXACT) -> ca.Function:
     mus = ca.SX.sym("mus", len(MUSCLE_STATE))
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
     mp, dt = _mp_from(mpv)
     eps, v, F_c = mus[0], mus[1], mus[4]
     v_h = v + 0.5 * dt * mech.strain_acceleration(eps, v, F_c, mp)
     eps_h = eps + 0.5 * dt * v_h
-    return ca.Function("muscle_pre", [mus, mpv], [ca.vertcat(eps_h, v_h)], ["mus", "mp"], ["mid"])
+    mid = ca.vertcat(eps_h, v_h, mech.force_length(eps_h, mp.b), sw.abs(v_h))
+    return ca.Function("muscle_pre", [mus, mpv], [mid], ["mus", "mp"], ["mid"])
 
 
 def muscle_post_function() -> ca.Function:
     mus = ca.SX.sym("mus", len(MUSCLE_STATE))  # state at t_n
-    mid = ca.SX.sym("mid", 2)
+    mid = ca.SX.sym("mid", len(MID))
     F_c1 = ca.SX.sym("F_c1")
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
     mp, dt = _mp_from(mpv)
     F_e, G, F_c0 = mus[2], mus[3], mus[4]
-    eps_h, v_h = mid[0], mid[1]
+    eps_h, v_h = mid[0], mid[1]  # MID order
     eps1 = eps_h + 0.5 * dt * v_h
     # half kick with the damping taken implicitly: v1 = v_h + dt/2 * eps_ddot(eps1, v1, F_c1)
     v1 = (v_h + 0.5 * dt * mech.strain_acceleration(eps1, 0.0, F_c1, mp)) / (1.0 + 0.5 * dt * mp.lam / mp.m)

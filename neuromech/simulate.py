@@ -149,35 +149,40 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     chunk_of = ev_n // M
     bounds = np.searchsorted(chunk_of, np.arange(n_chunks + 1))
     e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if ev_n.size else 1)
-    shape = kernel.KernelShape(n_cap, e_cap, M, rec_every)
-    f = kernel.get_kernel(shape)
-    t_built = time.perf_counter()
-
-    P = _group_table(groups, muscle, params, dt, n_cap).ravel()
+    P = _group_table(groups, muscle, params, dt, n_cap)
     mp = muscle_parameter_vector(params, dt)
     ts = np.searchsorted(np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)]),
                          np.arange(5), side="left").astype(float)
     ts[4] = n_cap
-    X = np.zeros(8 * n_cap)
-    mus = rest_state(params)
+    X0 = np.zeros((len(kernel.STATE_ROWS), n_cap))
+    X0[kernel.STATE_ROWS.index("u")] = P[scheme.GROUP_PARAMS.index("U_r")]  # calcium at rest
     ev = np.zeros((8, e_cap))
-    records = []
-    unit_F, unit_k = [], []
-    for c in range(n_chunks):
-        lo, hi = bounds[c], bounds[c + 1]
-        k = hi - lo
-        ev[:] = 0.0
-        ev[0, :k] = ev_n[lo:hi] - c * M
-        ev[1, :k] = ev_g[lo:hi]
-        ev[2:, :k] = ev_w[lo:hi].T
-        out = f(mus, X, P, mp, ev.ravel(), float(k), ts)
-        mus = out[0].full().ravel()
-        X = out[1].full().ravel()
-        records.append(out[2].full().reshape(-1, len(kernel.RECORD)))
-        if per_unit:
-            Xs = X.reshape(8, n_cap)
-            unit_k.append(Xs[6, :groups.n].copy())
-            unit_F.append(Xs[7, :groups.n].copy())
+    for exp_mode in ("taylor", "exact"):
+        shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
+        f = kernel.get_kernel(shape)
+        t_built = time.perf_counter()
+        X, mus = X0.ravel(), rest_state(params)
+        records, unit_F, unit_k, xmax = [], [], [], 0.0
+        for c in range(n_chunks):
+            lo, hi = bounds[c], bounds[c + 1]
+            k = hi - lo
+            ev[:] = 0.0
+            ev[0, :k] = ev_n[lo:hi] - c * M
+            ev[1, :k] = ev_g[lo:hi]
+            ev[2:, :k] = ev_w[lo:hi].T
+            out = f(mus, X, P.ravel(), mp, ev.ravel(), float(k), ts)
+            mus = out[0].full().ravel()
+            X = out[1].full().ravel()
+            records.append(out[2].full().reshape(-1, len(kernel.RECORD)))
+            xmax = max(xmax, float(out[3]))
+            if per_unit:
+                Xs = X.reshape(len(kernel.STATE_ROWS), n_cap)
+                unit_k.append(Xs[kernel.STATE_ROWS.index("k"), :groups.n].copy())
+                unit_F.append(Xs[kernel.STATE_ROWS.index("F"), :groups.n].copy())
+            if exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX:
+                break  # polynomial phi_1 out of its range: redo with libm's exp
+        if not (exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX):
+            break
     rec = np.concatenate(records)[: n_steps // rec_every]
     wall = time.perf_counter() - t_wall
     if not np.all(np.isfinite(rec)):
