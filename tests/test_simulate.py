@@ -1,0 +1,127 @@
+import numpy as np
+import pytest
+
+from conftest import nrmse
+from neuromech import mechanics as mech
+from neuromech.anatomy import Muscle
+from neuromech.errors import InputError
+from neuromech.parameters import load_preset
+from neuromech.recruitment import Drive, Stimulation, Train, voluntary_spike_trains
+from neuromech.reference import simulate_reference
+from neuromech.result import HILL_COLUMNS
+from neuromech.simulate import simulate
+from neuromech.spikes import SpikeTrains
+
+
+@pytest.fixture(scope="module")
+def small():
+    p = load_preset("fusion_M1").override({"anatomy.n_units": 60})
+    m = Muscle.from_parameters(p)
+    sp = Stimulation.from_trains([Train(0.02, 0.5, 50, intensity_mA=3.15)], p).spike_trains(m, p)
+    return p, m, sp
+
+
+def test_rest_stays_at_rest(small):
+    p, m, _ = small
+    r = simulate(m, SpikeTrains.silent(m.n_units), p, 0.2)
+    eps0 = mech.rest_strain(0.100, 0.0918)
+    assert np.all(r.force_N == 0) and np.all(r["tendon_force_N"] == 0)
+    assert np.allclose(r["strain"], eps0) and np.all(r["relaxed_fraction"] == 1)
+    assert tuple(r.series) == HILL_COLUMNS
+
+
+def test_held_active_converges_to_Fmax_fl():
+    # reading 1: a unit kept active (calcium above U_c all the time) tends to F_max f_l(eps)
+    p = load_preset("fusion_M1")
+    m = Muscle.from_table([1.0], ["S"], 300.0, 1e5)
+    sp = SpikeTrains.from_lists([np.arange(0.0, 3.0, 0.002)])      # 500 Hz: u >> U_c throughout
+    r = simulate(m, sp, p, 3.0)
+    fl = np.exp(-r["strain"][-1] ** 2 / 0.54)
+    assert r.force_N[-1] == pytest.approx(300.0 * fl, rel=1e-4)
+    assert r["stiffness_N_per_m"][-1] == pytest.approx(1e5 * fl, rel=1e-4)
+    assert r["tendon_force_N"][-1] == pytest.approx(r.force_N[-1], rel=1e-4)   # static: F_e = F_c
+    # and the strain sits where eq 22 puts it: k_s1 (eps0 - eps) = 2 F_c / L_c0
+    eps0 = mech.rest_strain(0.100, 0.0918)
+    assert r["strain"][-1] == pytest.approx(eps0 - 2 * r.force_N[-1] / (1.2e5 * 0.0918), rel=1e-4)
+
+
+def test_identical_units_equal_one_big_unit():
+    # reading 2 (velocity term with each unit's own k_c,i): N identical units firing together give
+    # the F_c, k_c and eps_c of one unit with N times F_max and k_max
+    p = load_preset("fusion_M1")
+    train = list(np.arange(0.01, 0.6, 0.025))
+    five = Muscle.from_table([7.0] * 5, ["FR"] * 5, 300.0, 1e5)
+    one = Muscle.from_table([1.0], ["FR"], 300.0, 1e5)
+    a = simulate(five, SpikeTrains.from_lists([train] * 5), p, 0.8, lump=False)
+    b = simulate(one, SpikeTrains.from_lists([train]), p, 0.8)
+    assert a.info["n_groups"] == 5 and b.info["n_groups"] == 1
+    for c in ("force_N", "stiffness_N_per_m", "strain", "tendon_force_N"):
+        assert np.allclose(a[c], b[c], rtol=1e-12, atol=1e-9 * np.abs(b[c]).max())
+
+
+def test_lumped_equals_per_unit(small):
+    p, m, sp = small
+    lumped = simulate(m, sp, p, 0.7)
+    each = simulate(m, sp, p, 0.7, lump=False)
+    assert lumped.info["n_groups"] == 4 and each.info["n_groups"] == m.n_units
+    for c in ("force_N", "tendon_force_N", "stiffness_N_per_m", "strain"):
+        assert nrmse(lumped[c], each[c]) < 1e-3
+
+
+def test_second_order_convergence(small):
+    p, m, sp = small
+    runs = {dt: simulate(m, sp, p, 0.8, dt_s=dt, output_dt_s=2e-3) for dt in (4e-4, 2e-4, 1e-4, 5e-5)}
+    e1 = nrmse(runs[4e-4].force_N, runs[5e-5].force_N)
+    e2 = nrmse(runs[2e-4].force_N, runs[5e-5].force_N)
+    assert e1 / e2 > 3.0                                    # ~4 for a second-order scheme
+    assert nrmse(runs[1e-4].force_N, runs[5e-5].force_N) < 1e-3   # halving the default step: < 0.1 %
+
+
+def test_agrees_with_cvodes_reference(small):
+    p, m, sp = small
+    ref = simulate_reference(m, sp, p, 0.7)
+    r = simulate(m, sp, p, 0.7)
+    for c in ("force_N", "tendon_force_N", "stiffness_N_per_m", "strain", "force_FF_N"):
+        assert nrmse(r[c], ref[c]) < 1e-3, c
+
+
+def test_voluntary_per_unit_agrees_with_cvodes():
+    p = load_preset("fusion_M1").override({"anatomy.n_units": 8})
+    m = Muscle.from_parameters(p)
+    sp = voluntary_spike_trains(m, Drive.ramp_plateau_ramp(70, 0.2, 0.3, 0.2), p, 0.8, seed=2)
+    ref = simulate_reference(m, sp, p, 0.8)
+    r = simulate(m, sp, p, 0.8)
+    assert nrmse(r.force_N, ref.force_N) < 1e-3
+
+
+def test_deterministic(small):
+    p, m, _ = small
+    sp = voluntary_spike_trains(m, Drive.ramp_plateau_ramp(50, 0.2, 0.3, 0.2), p, 0.8, seed=4)
+    a = simulate(m, sp, p, 0.8)
+    sp2 = voluntary_spike_trains(m, Drive.ramp_plateau_ramp(50, 0.2, 0.3, 0.2), p, 0.8, seed=4)
+    b = simulate(m, sp2, p, 0.8)
+    assert all(np.array_equal(a[c], b[c]) for c in HILL_COLUMNS)
+
+
+def test_fractions_and_per_unit(small):
+    p, m, sp = small
+    r = simulate(m, sp, p, 0.3, per_unit=True)
+    tot = r["active_fraction"] + r["relaxing_fraction"] + r["relaxed_fraction"]
+    assert np.allclose(tot, 1.0)
+    assert r["active_fraction"].max() == pytest.approx(1.0)    # 3.15 mA: everything active at once
+    assert r.per_unit["force_N"].shape == (m.n_units, r.time_s.size)
+    assert np.allclose(r.per_unit["force_N"].sum(0), r.force_N)
+    by_type = sum(r.force_by_type().values())
+    assert np.allclose(by_type, r.force_N)
+
+
+def test_bad_input(small):
+    p, m, sp = small
+    with pytest.raises(InputError, match="simulation.duration_s"):
+        simulate(m, sp, p, 0.0)
+    with pytest.raises(InputError, match="simulation.dt_s"):
+        simulate(m, sp, p, 0.1, dt_s=-1e-4)
+    with pytest.raises(InputError, match="simulation.output_dt_s"):
+        simulate(m, sp, p, 0.1, output_dt_s=1.5e-4)
+    with pytest.raises(InputError, match="input.spikes"):
+        simulate(m, SpikeTrains.silent(3), p, 0.1)
