@@ -7,7 +7,7 @@ the units (k_c,i, F_c,i):
    eps_dot_h = eps_dot + dt/2 * eps_ddot(eps, eps_dot, F_c), eps_h = eps + dt/2 * eps_dot_h.
 2. ``group_step``, for every unit (or lumped group), with the strain frozen at (eps_h, eps_dot_h):
    * calcium (eq 5): the six filter states decay exactly, ``c_j <- c_j exp(-lambda_j dt)``, plus the
-     exact contribution of any spike arriving inside the step (``inj``);
+     exact contribution of any spike arriving inside the step;
    * activation (eq 6) averaged over the step: with u linear between u(t_n) and u(t_{n+1}), the
      fraction of the step with u >= U_c and the integral of alpha*u are exact, so a switch inside
      a step is placed to second order instead of being rounded to the grid;
@@ -24,10 +24,10 @@ import casadi as ca
 
 from . import mechanics as mech
 
-#: Per-group parameters, in this order (the kernel's parameter table columns).
-GROUP_PARAMS = ("d0", "d1", "d2", "d3", "d4", "d5", "U_r", "R", "U_c", "k_max", "F_max", "relaxed_tol")
-#: Muscle parameters (kernel input), in this order.
-MUSCLE_PARAMS = ("k_s1", "lam", "m", "L_c0", "eps0", "a", "b", "omega_thr", "dt")
+#: Parameters shared by every unit of a type (d_j = exp(-lambda_j dt): the calcium filter decays).
+TYPE_PARAMS = ("d0", "d1", "d2", "d3", "d4", "d5", "U_r", "R", "U_c", "relaxed_tol")
+#: Muscle parameters (kernel input), in this order. F_max, k_max: the muscle's maxima.
+MUSCLE_PARAMS = ("k_s1", "lam", "m", "L_c0", "eps0", "a", "b", "omega_thr", "dt", "F_max", "k_max")
 #: Muscle state, in this order: strain, strain rate, tendon force, its rate, muscle force F_c.
 MUSCLE_STATE = ("eps", "eps_dot", "F_e", "F_e_dot", "F_c")
 
@@ -38,9 +38,9 @@ def _mp_from(mpv) -> tuple[mech.MechanicsParams, object]:
                                 d["omega_thr"]), d["dt"]
 
 
-#: Largest r*dt for which the polynomials of :func:`_phi_taylor` are used (truncation < 2e-15).
+#: Largest r*dt for which the polynomials of :func:`_phi_taylor` are used (truncation < 2e-14).
 TAYLOR_X_MAX = 0.02
-_TAYLOR_DEGREE = 6
+_TAYLOR_DEGREE = 5
 
 
 def _fact(n: int) -> float:
@@ -58,11 +58,11 @@ def _horner(x, coeffs):
 
 
 def _phi_taylor(x):
-    """(phi_1, psi) by their Taylor series to x^6, with
+    """(phi_1, psi) by their Taylor series to x^5, with
     phi_1(x) = (1 - e^-x) / x = sum (-x)^m / (m+1)!,
     psi(x) = (1 - e^-x - x e^-x) / x^2 = sum (-1)^m (m+1) x^m / (m+2)!;
-    truncation < x^7/8! (< 2e-15 for x <= TAYLOR_X_MAX). Polynomials, so the compiled unit loop
-    vectorises (libm's exp does not) and needs no division."""
+    relative truncation < x^6/6! (< 2e-14 for x <= TAYLOR_X_MAX). Polynomials, so the compiled
+    unit loop vectorises (libm's exp does not) and needs no division."""
     n = _TAYLOR_DEGREE
     phi1 = _horner(x, [(-1) ** m / _fact(m + 1) for m in range(n + 1)])
     psi = _horner(x, [(-1) ** m * (m + 1) / _fact(m + 2) for m in range(n + 1)])
@@ -96,25 +96,33 @@ def active_integral(u0, u1, U_c):
 
 
 def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor") -> ca.Function:
-    """One step of one unit or lumped group. State: c (6 calcium filters), u (calcium at t_n),
-    k, F. ``exp_mode``: "taylor" (r dt <= TAYLOR_X_MAX, checked by the kernel) or "exact"."""
+    """One step of one unit or lumped group of fibre share ``w``.
+
+    State: c (6 calcium filters, eq 5), u (calcium at t_n), k, F. A spike arriving inside the
+    step has already been added to c, divided by the decay (the kernel does it), so that after
+    the decay it contributes exactly ``calcium.filter_weights`` at t_{n+1}. ``tp``: the type's
+    constants (TYPE_PARAMS). ``exp_mode``: "taylor" (r dt <= TAYLOR_X_MAX, checked by the kernel)
+    or "exact".
+    """
     c = ca.SX.sym("c", 6)
-    inj = ca.SX.sym("inj", 6)
     u0 = ca.SX.sym("u")
     k = ca.SX.sym("k")
     F = ca.SX.sym("F")
-    gp = ca.SX.sym("gp", len(GROUP_PARAMS))
+    w = ca.SX.sym("w")
+    tpv = ca.SX.sym("tp", len(TYPE_PARAMS))
     mid = ca.SX.sym("mid", len(MID))
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
-    g = dict(zip(GROUP_PARAMS, ca.vertsplit(gp)))
+    g = dict(zip(TYPE_PARAMS, ca.vertsplit(tpv)))
     m = dict(zip(MID, ca.vertsplit(mid)))
     mp, dt = _mp_from(mpv)
+    mpd = dict(zip(MUSCLE_PARAMS, ca.vertsplit(mpv)))
     decay = ca.vertcat(*[g[f"d{j}"] for j in range(6)])
-    c1 = c * decay + inj                                  # eq 5, exact
+    c1 = c * decay                                        # eq 5, exact
     u1 = g["U_r"] + g["R"] * ca.sum1(c1)
     alpha_u = active_integral(u0, u1, g["U_c"])           # eq 6, step average
+    k_max_i, F_max_i = w * mpd["k_max"], w * mpd["F_max"]  # section 2.3: shares of the maxima
     r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
-                                                   m["abs_eps_dot"], g["k_max"], g["F_max"], mp, sw)
+                                                   m["abs_eps_dot"], k_max_i, F_max_i, mp, sw)
     x = (r_u + r_v) * dt
     phi1, psi = _phi_taylor(x) if exp_mode == "taylor" else _phi_exact(x)
     E = 1.0 - x * phi1                                    # exp(-r dt)
@@ -126,10 +134,10 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     F1 = E * F + s_F * dt * phi1 + cc * (k * dt * E + s_k * dt * dt * psi)
     active1 = u1 >= g["U_c"]
     relaxed1 = ca.logic_and(u1 - g["U_r"] <= g["relaxed_tol"], ca.logic_not(active1))
-    outs = [c1, u1, k1, F1, active1, relaxed1, x]
-    return ca.Function("group_step", [c, inj, u0, k, F, gp, mid, mpv], ca.cse(outs),
-                       ["c", "inj", "u", "k", "F", "gp", "mid", "mp"],
-                       ["c1", "u1", "k1", "F1", "active1", "relaxed1", "x"])
+    outs = [c1, u1, k1, F1, active1 * w, relaxed1 * w, x]
+    return ca.Function("group_step", [c, u0, k, F, w, tpv, mid, mpv], ca.cse(outs),
+                       ["c", "u", "k", "F", "w", "tp", "mid", "mp"],
+                       ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"])
 
 
 #: What the muscle half-step hands to the units: strain and rate at mid-step, f_l, |eps_dot|.

@@ -61,42 +61,42 @@ def build_groups(muscle: Muscle, spikes: SpikeTrains, lump: bool = True) -> Grou
     return Groups(type_index, weight, trains, members, silent)
 
 
-def _events(groups: Groups, params: Parameters, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(global step, group, filter increments (n, 6)) of every spike arrival, sorted by step."""
+def _type_table(params: Parameters, dt: float) -> np.ndarray:
+    """(4, len(TYPE_PARAMS)): per-type constants of the step (filter decays, U_r, R, U_c, tol)."""
+    tol = params["calcium"]["relaxed_tolerance_umol_per_L"]
+    rows = []
+    for ct in cal.calcium_types(params):
+        d = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * dt)
+        rows.append(np.concatenate([d, [ct.U_r, ct.R, ct.U_c, tol]]))
+    return np.array(rows)
+
+
+def _events(groups: Groups, params: Parameters, dt: float, decay: np.ndarray):
+    """(global step, group, filter increments (n, 6)) of every spike arrival, sorted by step.
+
+    A spike arriving at t_a inside step n (t_n < t_a <= t_{n+1}) must add
+    ``filter_weights(t_{n+1} - t_a)`` after the step's decay; the kernel adds it before, so it is
+    divided by the decay ``decay[type]`` here.
+    """
     tau_D = params["calcium"]["tau_D_s"]
     cts = cal.calcium_types(params)
     g_of = groups.spikes.unit_index()
     t_a = groups.spikes.times + tau_D
-    # step n covers (n dt, (n+1) dt]; the spike's contribution is counted at the step's end
     n = np.maximum(np.ceil(t_a / dt - 1e-9).astype(np.int64) - 1, 0)
     elapsed = (n + 1) * dt - t_a
     w = np.empty((t_a.size, 6))
     for ti, ct in enumerate(cts):
         m = groups.type_index[g_of] == ti
-        w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s)
+        w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s) / decay[ti]
     order = np.lexsort((g_of, n))
     return n[order], g_of[order], w[order]
 
 
-def _group_table(groups: Groups, muscle: Muscle, params: Parameters, dt: float, n_cap: int) -> np.ndarray:
-    cts = cal.calcium_types(params)
-    tol = params["calcium"]["relaxed_tolerance_umol_per_L"]
-    P = np.zeros((len(scheme.GROUP_PARAMS), n_cap))
-    types = np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)])
-    w = np.concatenate([groups.weight, np.zeros(n_cap - groups.n)])
-    for ti, ct in enumerate(cts):
-        m = types == ti
-        P[0:6, m] = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * dt)[:, None]
-        P[6, m], P[7, m], P[8, m] = ct.U_r, ct.R, ct.U_c
-    P[9] = muscle.k_max_N_per_m * w
-    P[10] = muscle.F_max_N * w
-    P[11] = tol
-    return P
-
-
 def muscle_parameter_vector(params: Parameters, dt: float) -> np.ndarray:
     mp = MechanicsParams.from_parameters(params)
-    return np.array([mp.k_s1, mp.lam, mp.m, mp.L_c0, mp.eps0, mp.a, mp.b, mp.omega_thr, dt])
+    m = params["mechanics"]
+    return np.array([mp.k_s1, mp.lam, mp.m, mp.L_c0, mp.eps0, mp.a, mp.b, mp.omega_thr, dt,
+                     m["F_max_N"], m["k_max_N_per_m"]])
 
 
 def rest_state(params: Parameters) -> np.ndarray:
@@ -143,19 +143,22 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     M = min(M, n_steps)
     n_chunks = -(-n_steps // M)
     n_cap = kernel.round_up(max(groups.n, 1), 16)
-    ev_n, ev_g, ev_w = _events(groups, params, dt)
+    TP = _type_table(params, dt)
+    ev_n, ev_g, ev_w = _events(groups, params, dt, TP[:, :6])
     keep = ev_n < n_chunks * M
     ev_n, ev_g, ev_w = ev_n[keep], ev_g[keep], ev_w[keep]
     chunk_of = ev_n // M
     bounds = np.searchsorted(chunk_of, np.arange(n_chunks + 1))
     e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if ev_n.size else 1)
-    P = _group_table(groups, muscle, params, dt, n_cap)
+    W = np.concatenate([groups.weight, np.zeros(n_cap - groups.n)])  # padding: weight 0
     mp = muscle_parameter_vector(params, dt)
+    mp[-2:] = [muscle.F_max_N, muscle.k_max_N_per_m]  # the anatomy's maxima (a table may differ)
     ts = np.searchsorted(np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)]),
                          np.arange(5), side="left").astype(float)
     ts[4] = n_cap
     X0 = np.zeros((len(kernel.STATE_ROWS), n_cap))
-    X0[kernel.STATE_ROWS.index("u")] = P[scheme.GROUP_PARAMS.index("U_r")]  # calcium at rest
+    types_padded = np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)])
+    X0[kernel.STATE_ROWS.index("u")] = TP[types_padded, scheme.TYPE_PARAMS.index("U_r")]  # at rest
     ev = np.zeros((8, e_cap))
     for exp_mode in ("taylor", "exact"):
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
@@ -170,7 +173,7 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
             ev[0, :k] = ev_n[lo:hi] - c * M
             ev[1, :k] = ev_g[lo:hi]
             ev[2:, :k] = ev_w[lo:hi].T
-            out = f(mus, X, P.ravel(), mp, ev.ravel(), float(k), ts)
+            out = f(mus, X, W, TP.ravel(), mp, ev.ravel(), float(k), ts)
             mus = out[0].full().ravel()
             X = out[1].full().ravel()
             records.append(out[2].full().reshape(-1, len(kernel.RECORD)))
@@ -204,8 +207,8 @@ def _result_from_records(rec: np.ndarray, groups: Groups, muscle: Muscle, params
     time_s = np.arange(T + 1) * out_dt
     col = {name: np.concatenate([[0.0], rec[:, j]]) for j, name in enumerate(kernel.RECORD)}
     col["eps"][0] = eps0
-    active = col["active"] / muscle.F_max_N
-    relaxed = col["relaxed"] / muscle.F_max_N + groups.silent_share
+    active = col["active"]
+    relaxed = col["relaxed"] + groups.silent_share
     relaxed[0] = 1.0
     series = {
         "time_s": time_s,

@@ -125,3 +125,12 @@ def test_bad_input(small):
         simulate(m, sp, p, 0.1, output_dt_s=1.5e-4)
     with pytest.raises(InputError, match="input.spikes"):
         simulate(m, SpikeTrains.silent(3), p, 0.1)
+
+
+def test_large_step_falls_back_to_exact_exponential(small):
+    p, m, sp = small
+    r = simulate(m, sp, p, 0.7, dt_s=2e-3, output_dt_s=2e-3)     # r dt beyond the polynomial's range
+    assert r.info["kernel"]["exp_mode"] == "exact"
+    fine = simulate(m, sp, p, 0.7, dt_s=1e-4, output_dt_s=2e-3)
+    assert fine.info["kernel"]["exp_mode"] == "taylor"
+    assert nrmse(r.force_N, fine.force_N) < 0.05
