@@ -92,6 +92,23 @@ def _events(groups: Groups, params: Parameters, dt: float, decay: np.ndarray):
     return n[order], g_of[order], w[order]
 
 
+#: Each type block of the kernel starts on a multiple of this many slots, so that even a block of a
+#: few groups runs the vectorised loop (8 doubles = one AVX-512 register).
+VEC = 8
+
+
+def _layout(groups: Groups) -> tuple[np.ndarray, np.ndarray, int]:
+    """Kernel slot of every group, type block boundaries (5,) and the padded slot count."""
+    counts = np.bincount(groups.type_index, minlength=4)
+    starts = np.concatenate([[0], np.cumsum(-(-counts // VEC) * VEC)])
+    first = np.concatenate([[0], np.cumsum(counts)])[:4]
+    slot = starts[groups.type_index] + (np.arange(groups.n) - first[groups.type_index])
+    n_cap = kernel.round_up(max(int(starts[4]), 1), 16)
+    ts = starts.copy()
+    ts[4] = n_cap  # the last block absorbs the final padding
+    return slot.astype(np.int64), ts, n_cap
+
+
 def muscle_parameter_vector(params: Parameters, dt: float) -> np.ndarray:
     mp = MechanicsParams.from_parameters(params)
     m = params["mechanics"]
@@ -142,23 +159,23 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
         M = rec_every  # one record per call, so the unit states can be read at every sample
     M = min(M, n_steps)
     n_chunks = -(-n_steps // M)
-    n_cap = kernel.round_up(max(groups.n, 1), 16)
+    slot, ts, n_cap = _layout(groups)
     TP = _type_table(params, dt)
     ev_n, ev_g, ev_w = _events(groups, params, dt, TP[:, :6])
+    ev_g = slot[ev_g]
     keep = ev_n < n_chunks * M
     ev_n, ev_g, ev_w = ev_n[keep], ev_g[keep], ev_w[keep]
     chunk_of = ev_n // M
     bounds = np.searchsorted(chunk_of, np.arange(n_chunks + 1))
     e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if ev_n.size else 1)
-    W = np.concatenate([groups.weight, np.zeros(n_cap - groups.n)])  # padding: weight 0
+    W = np.zeros(n_cap)  # padding slots: weight 0, no spikes, stay at rest
+    W[slot] = groups.weight
     mp = muscle_parameter_vector(params, dt)
     mp[-2:] = [muscle.F_max_N, muscle.k_max_N_per_m]  # the anatomy's maxima (a table may differ)
-    ts = np.searchsorted(np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)]),
-                         np.arange(5), side="left").astype(float)
-    ts[4] = n_cap
     X0 = np.zeros((len(kernel.STATE_ROWS), n_cap))
-    types_padded = np.concatenate([groups.type_index, np.full(n_cap - groups.n, 3)])
-    X0[kernel.STATE_ROWS.index("u")] = TP[types_padded, scheme.TYPE_PARAMS.index("U_r")]  # at rest
+    slot_type = np.searchsorted(ts, np.arange(n_cap), side="right") - 1
+    X0[kernel.STATE_ROWS.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
+    ts = ts.astype(float)
     ev = np.zeros((8, e_cap))
     for exp_mode in ("taylor", "exact"):
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
@@ -180,8 +197,8 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
             xmax = max(xmax, float(out[3]))
             if per_unit:
                 Xs = X.reshape(len(kernel.STATE_ROWS), n_cap)
-                unit_k.append(Xs[kernel.STATE_ROWS.index("k"), :groups.n].copy())
-                unit_F.append(Xs[kernel.STATE_ROWS.index("F"), :groups.n].copy())
+                unit_k.append(Xs[kernel.STATE_ROWS.index("k"), slot])
+                unit_F.append(Xs[kernel.STATE_ROWS.index("F"), slot])
             if exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX:
                 break  # polynomial phi_1 out of its range: redo with libm's exp
         if not (exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX):
