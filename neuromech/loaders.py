@@ -42,7 +42,7 @@ def _check_file(path) -> str:
     return p
 
 
-def _read_csv_rows(path: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
+def read_csv_rows(path: str) -> tuple[list[str], list[tuple[int, list[str]]]]:
     """Header cells and (line number, cells) of every data row; blank and ``#`` lines skipped."""
     try:
         # utf-8-sig: spreadsheets often write a byte-order mark before the header
@@ -71,7 +71,7 @@ def _parse_float(path: str, line: int, name: str, text: str) -> float:
     return v
 
 
-def _columns(path: str, rows, n_cols: int, names: Sequence[str]) -> list[np.ndarray]:
+def csv_columns(path: str, rows, n_cols: int, names: Sequence[str]) -> list[np.ndarray]:
     """Parse ``rows`` (each exactly ``n_cols`` cells) into float columns, naming the bad line."""
     cols = [np.empty(len(rows)) for _ in range(n_cols)]
     for r, (line, cells) in enumerate(rows):
@@ -92,10 +92,10 @@ def load_spike_csv(path: str | os.PathLike, n_units: int | None = None) -> Spike
     unit index in the file) sets the pool size; units without rows stay silent.
     """
     p = _check_file(path)
-    header, rows = _read_csv_rows(p)
+    header, rows = read_csv_rows(p)
     if header != ["unit", "time_s"]:
         raise InputError(p, f"header {','.join(header)!r} is not 'unit,time_s'", "unit,time_s")
-    units, times = _columns(p, rows, 2, ("unit", "time_s"))
+    units, times = csv_columns(p, rows, 2, ("unit", "time_s"))
     lines = [line for line, _ in rows]
     frac = units != np.round(units)
     if np.any(frac):
@@ -273,13 +273,13 @@ def load_force_csv(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     Time must be strictly increasing; the force keeps the file's unit.
     """
     p = _check_file(path)
-    header, rows = _read_csv_rows(p)
+    header, rows = read_csv_rows(p)
     if len(header) != 2 or header[0] != "time_s" or not header[1]:
         raise InputError(p, f"header {','.join(header)!r} is not 'time_s,<force column>'",
                          "time_s,force_N")
     if len(rows) < 2:
         raise InputError(p, f"{len(rows)} data row(s)", ">= 2 rows")
-    t, f = _columns(p, rows, 2, ("time_s", header[1]))
+    t, f = csv_columns(p, rows, 2, ("time_s", header[1]))
     bad = np.diff(t) <= 0
     if np.any(bad):
         j = int(np.argmax(bad)) + 1

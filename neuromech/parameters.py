@@ -136,6 +136,10 @@ def _schema() -> dict[str, Field]:
 
 SCHEMA: dict[str, Field] = _schema()
 
+#: Keys a parameter set may leave out (the code has a default or an alternative for them).
+OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervation_ratio",
+                       "anatomy.innervation_ratio_range", "twitch.scale_by_fibres", "simulation.dt_s")
+
 #: Keys of a sub-muscle entry (``[[anatomy.submuscles]]``).
 SUBMUSCLE_SCHEMA = {
     "name": Field(str),
@@ -237,6 +241,9 @@ class Parameters(dict):
                 for k in ("n_units", "mean_innervation_ratio"):
                     if k not in sm:
                         raise InputError(f"anatomy.submuscles[{j}].{k}", "missing")
+            if "n_units" in self["anatomy"]:
+                raise InputError("anatomy.n_units", "not used when anatomy.submuscles are given",
+                                 "set the sub-muscles' n_units instead")
         elif "anatomy" in self and "n_units" not in self["anatomy"] and "table" not in self["anatomy"]:
             raise InputError("anatomy.n_units", "missing (or give anatomy.submuscles)")
         fr = self.get("anatomy", {}).get("type_fractions")
@@ -260,6 +267,17 @@ class Parameters(dict):
             c = tw.get(t)
             if c and c.get("T_hr_s", INF) <= c.get("T_c_s", 0.0):
                 raise InputError(f"twitch.{t}.T_hr_s", "must exceed T_c_s")
+
+
+    def check_complete(self, source: str = "the parameter set") -> None:
+        """Every key the model reads is present (a missing one would fail deep inside a run)."""
+        have = set(self.flat())
+        for key in SCHEMA:
+            if key not in have and key not in OPTIONAL_PARAMETERS:
+                raise InputError(key, f"missing from {source}", "see `neuromech presets --keys`")
+        an = self.get("anatomy", {})
+        if "n_units" not in an and "submuscles" not in an:
+            raise InputError("anatomy.n_units", f"missing from {source} (or give anatomy.submuscles)", ">= 1")
 
 
 def _read_toml_resource(name: str) -> dict:
@@ -286,7 +304,32 @@ def load_preset(name: str, overrides: Mapping[str, Any] | None = None) -> Parame
         raise InputError("preset", f"unknown preset {name!r}", ", ".join(list_presets()))
     data = _deep_merge(_read_toml_resource("_base"), _read_toml_resource(name))
     p = Parameters(data, name=name)
+    p.check_complete(f"preset {name}")
     return p.override(overrides) if overrides else p
+
+
+def base_layout() -> dict:
+    """The shared values every preset starts from (``presets/_base.toml``), as a nested dict."""
+    return _read_toml_resource("_base")
+
+
+def load_parameter_file(path, data: Mapping | None = None) -> Parameters:
+    """A parameter file in the preset layout (e.g. written by ``neuromech identify``), laid over
+    ``_base.toml`` like the bundled presets, validated and checked complete."""
+    import os
+
+    path = os.fspath(path)
+    if data is None:
+        try:
+            with open(path, "rb") as f:
+                data = tomllib.load(f)
+        except FileNotFoundError:
+            raise InputError(path, "file not found") from None
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(path, f"malformed TOML: {e}") from None
+    p = Parameters(_deep_merge(base_layout(), data), name=os.path.splitext(os.path.basename(path))[0])
+    p.check_complete(path)
+    return p
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:

@@ -293,6 +293,6 @@ def simulate_twitch(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     info = {
         "model": "twitch", "dt_s": dt, "t0_s": t0, "duration_s": duration,
         "n_spikes": int(spikes.times.size), "scale_by_fibres": scale, "method": methods,
-        "truncation_rel": TRUNCATION_REL, "wall_time_s": time.perf_counter() - wall,
+        "truncation_rel": TRUNCATION_REL, "wall_s": time.perf_counter() - wall, "n_units": muscle.n_units,
     }
     return Result("twitch", series, None, info)

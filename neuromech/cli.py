@@ -1,0 +1,232 @@
+"""The ``neuromech`` command.
+
+    neuromech simulate CONFIG.toml -o OUT.csv [--model hill|twitch] [--set KEY=VALUE ...] [--plot FIG.png]
+    neuromech presets [--keys] [--show NAME]
+    neuromech reproduce STUDY --out DIR
+    neuromech --version
+
+User errors (bad config, parameters, input files, output path) print one line
+``neuromech: error: <field>: <problem> (allowed: ...)`` to stderr and exit with code 2, before
+anything is written; a failed simulation exits with code 1. No traceback for either.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Sequence
+
+from . import __version__
+from .errors import InputError, SolverError
+
+PROG = "neuromech"
+
+
+class _UsageError(Exception):
+    """argparse's complaint, turned into an exception so that main() can print one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse would print the usage block and sys.exit(2)
+        raise _UsageError(f"{message} (see `{self.prog} --help`)")
+
+
+def _error(message: str) -> None:
+    # one physical line whatever the message holds (paths with newlines, nested errors)
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+# ----------------------------------------------------------------------------- output paths
+
+def _check_output(path: str, option: str) -> Path:
+    """Refuse an output path that cannot be written, before any simulation runs."""
+    p = Path(path)
+    if not str(path).strip():
+        raise InputError(option, "empty path", "a file path")
+    if p.is_dir():
+        raise InputError(option, f"{path}: is a directory", "a file path")
+    parent = p.resolve().parent
+    ancestor = parent
+    while not ancestor.exists():  # Result.to_csv creates missing folders: check the first one that exists
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise InputError(option, f"{path}: {ancestor} is not a directory", "a path inside a folder")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise InputError(option, f"{path}: {ancestor} is not writable", "a writable folder")
+    return p
+
+
+def _check_plot_format(path: Path) -> None:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    ext = path.suffix.lower().lstrip(".")
+    if ext not in formats:
+        raise InputError("--plot", f"{path}: unknown image format {ext or '(no suffix)'!r}",
+                         ", ".join(sorted(formats)))
+
+
+# ----------------------------------------------------------------------------- commands
+
+def _cmd_simulate(args) -> int:
+    from .config import MODELS, load_config
+
+    out = _check_output(args.output, "-o")
+    plot = None
+    if args.plot is not None:
+        plot = _check_output(args.plot, "--plot")
+        if plot.resolve() == out.resolve():
+            raise InputError("--plot", f"{args.plot}: same file as -o", "another path")
+        _check_plot_format(plot)
+    if args.model is not None and args.model not in MODELS:
+        raise InputError("--model", f"unknown model {args.model!r}", ", ".join(MODELS))
+
+    t0 = time.perf_counter()
+    cfg = load_config(args.config, args.set or ())
+    result = cfg.run(args.model)
+    wall = time.perf_counter() - t0
+
+    created: list[Path] = []
+    try:
+        if plot is not None:
+            existed = plot.exists()
+            result.plot(plot, title=f"{cfg.params.name}: {cfg.description}" if cfg.description else cfg.params.name)
+            if not existed:
+                created.append(plot)
+        result.to_csv(out)  # atomic: a temporary file renamed over the target
+    except OSError as e:
+        for p in created:  # all or nothing
+            p.unlink(missing_ok=True)
+        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+
+    muscle, spikes = cfg.build()
+    f = result.force_N
+    j = int(f.argmax()) if f.size else 0
+    groups = result.info.get("n_groups")
+    print(f"{PROG}: {result.model} model, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
+          f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
+          f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
+          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else ""), file=sys.stderr)
+    return 0
+
+
+def _cmd_presets(args) -> int:
+    from .parameters import SCHEMA, SUBMUSCLE_SCHEMA, list_presets, load_preset, preset_description
+
+    shown = False
+    if args.keys:
+        w = max(len(k) for k in SCHEMA) + 2
+        for key, fld in SCHEMA.items():
+            print(f"{key:<{w}} {fld.allowed():<22} {fld.doc}")
+        for key, fld in SUBMUSCLE_SCHEMA.items():
+            print(f"{'anatomy.submuscles[].' + key:<{w}} {fld.allowed():<22} sub-muscle entry")
+        shown = True
+    if args.show is not None:
+        from .config import dump_parameters
+
+        p = load_preset(args.show)
+        print(f"# preset {args.show}: _base.toml merged with {args.show}.toml "
+              f"(usable as preset_file)")
+        sys.stdout.write(dump_parameters(p))
+        shown = True
+    if not shown:
+        names = list_presets()
+        w = max(len(n) for n in names) + 2
+        for n in names:
+            print(f"{n:<{w}} {preset_description(n)}")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    try:
+        from . import studies  # written separately; imported only when asked for
+    except ModuleNotFoundError as e:
+        if e.name not in ("neuromech.studies", f"{__package__}.studies"):
+            raise
+        raise InputError("STUDY", "the paper studies are not installed (no neuromech.studies)") from None
+    names = tuple(studies.STUDY_NAMES)
+    if args.study not in names + ("all",):
+        raise InputError("STUDY", f"unknown study {args.study!r}", ", ".join(names + ("all",)))
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError("--out", f"{out}: exists and is not a directory", "a folder")
+    t0 = time.perf_counter()
+    try:
+        if args.study == "all" and hasattr(studies, "run_all"):
+            studies.run_all(out)  # runs every study and writes the index out/summary.json
+        else:
+            for name in names if args.study == "all" else (args.study,):
+                t1 = time.perf_counter()
+                studies.run_study(name, out)
+                print(f"{PROG}: study {name} done in {time.perf_counter() - t1:.1f} s -> {out / name}",
+                      file=sys.stderr)
+    except RuntimeError as e:  # run_all: some studies failed (the others' results are written)
+        _error(str(e))
+        return 1
+    if args.study == "all":
+        print(f"{PROG}: all studies done in {time.perf_counter() - t0:.1f} s -> {out}", file=sys.stderr)
+    return 0
+
+
+# ----------------------------------------------------------------------------- parser
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog=PROG, description="Motor-unit-scale multiscale Hill-type muscle model.")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    s = sub.add_parser("simulate", help="simulate a config, write the force CSV",
+                       description="Simulate CONFIG.toml and write the time series to OUT.csv.")
+    s.add_argument("config", metavar="CONFIG.toml")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.csv")
+    s.add_argument("--model", metavar="hill|twitch", help="override simulation.model")
+    s.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                   help="override a config key (input.*, simulation.*, preset, preset_file) or a "
+                        "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
+    s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
+    s.set_defaults(func=_cmd_simulate)
+
+    r = sub.add_parser("presets", help="list presets and parameter keys",
+                       description="List the bundled presets, the parameter keys, or one preset.")
+    r.add_argument("--keys", action="store_true", help="every parameter key, its allowed range and doc")
+    r.add_argument("--show", metavar="NAME", help="print the merged preset NAME as TOML")
+    r.set_defaults(func=_cmd_presets)
+
+    q = sub.add_parser("reproduce", help="rerun a study of the paper",
+                       description="Rerun one study of the paper (or all) into DIR.")
+    q.add_argument("study", metavar="STUDY")
+    q.add_argument("--out", required=True, metavar="DIR")
+    q.set_defaults(func=_cmd_reproduce)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as e:
+        _error(str(e))
+        return 2
+    except SystemExit as e:  # --help, --version
+        return int(e.code or 0)
+    if getattr(args, "func", None) is None:
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        return args.func(args)
+    except InputError as e:
+        _error(str(e))
+        return 2
+    except (SolverError, FloatingPointError) as e:
+        _error(f"simulation failed: {e}")
+        return 1
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # python -m neuromech.cli
+    sys.exit(main())

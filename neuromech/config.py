@@ -1,0 +1,604 @@
+"""Simulation configs: one TOML file says which muscle, what drives it and how long to simulate.
+
+Layout (every section but ``[input]`` and ``[simulation]`` is optional)::
+
+    description = "free text"          # optional
+    preset = "fusion_M1"               # a bundled preset (``neuromech presets``), or
+    # preset_file = "muscle.toml"      # a parameter file in the preset layout (relative paths:
+                                       # against this file's folder)
+    [parameters]                       # overrides, same nested layout as a preset
+    mechanics = { F_max_N = 350.0 }
+
+    [input]
+    kind = "stimulation"               # "stimulation" | "voluntary" | "spike_trains"
+    trains = [{ onset_s = 0.02, duration_s = 2.0, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+
+    [simulation]
+    duration_s = 2.0                   # s; for spike_trains from a .mat: default the recording
+    dt_s = 1.0e-4                      # s, integration step (default: parameters simulation.dt_s)
+    output_dt_s = 1.0e-3               # s, spacing of the output samples (a multiple of dt_s)
+    model = "hill"                     # or "twitch"
+    lump = true                        # integrate units sharing a train as one group
+
+Input kinds (times in s, intensities in mA, pulse widths in us, drives in % MVC):
+
+* ``stimulation``: ``trains = [{onset_s, duration_s, frequency_Hz, intensity_mA | pulse_width_us}]``
+  or ``pulses_csv = "file.csv"`` with header ``time_s,intensity_mA`` or ``time_s,pulse_width_us``.
+* ``voluntary``: ``drive = {shape = "ramp_plateau_ramp", level_percent, ramp_up_s, plateau_s,
+  ramp_down_s, onset_s, rest_after_s}`` or ``drive = {shape = "points", time_s = [...],
+  percent = [...]}`` or ``drive_csv = "file.csv"`` (header ``time_s,percent``); ``seed`` (int).
+* ``spike_trains``: ``path = "file.csv" | "file.mat"``, ``format = "auto" | "csv" | "mat"``,
+  ``unit_order = "first_discharge" | "file"`` (.mat only; see :func:`loaders.load_decomposed_mat`).
+
+:func:`load_config` validates all of it, reads every input file and builds the muscle and the spike
+trains, so a config it returns runs; every problem is a one-line
+:class:`~neuromech.errors.InputError` naming the field and the allowed values.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from . import parameters as _params
+from .anatomy import Muscle
+from .errors import InputError
+from .parameters import INF, SCHEMA, Field, Parameters, load_preset, parse_assignment
+from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
+from .result import Result
+from .spikes import SpikeTrains
+
+__all__ = ["SimulationConfig", "SimulationSettings", "load_config", "dump_parameters",
+           "INPUT_KINDS", "MODELS"]
+
+TOP_KEYS = ("description", "preset", "preset_file", "parameters", "input", "simulation")
+INPUT_KINDS = ("stimulation", "voluntary", "spike_trains")
+MODELS = ("hill", "twitch")
+#: Allowed keys of ``[input]`` for each kind.
+INPUT_KEYS = {
+    "stimulation": ("kind", "trains", "pulses_csv"),
+    "voluntary": ("kind", "drive", "drive_csv", "seed"),
+    "spike_trains": ("kind", "path", "format", "unit_order"),
+}
+TRAIN_KEYS = ("onset_s", "duration_s", "frequency_Hz", "intensity_mA", "pulse_width_us")
+#: Keys of ``input.drive`` for each shape (``shape`` itself aside).
+DRIVE_SHAPES = {
+    "ramp_plateau_ramp": ("level_percent", "ramp_up_s", "plateau_s", "ramp_down_s", "onset_s",
+                          "rest_after_s"),
+    "points": ("time_s", "percent"),
+}
+SPIKE_FORMATS = ("auto", "csv", "mat")
+UNIT_ORDERS = ("first_discharge", "file")
+SIMULATION_KEYS = ("duration_s", "dt_s", "output_dt_s", "model", "lump")
+#: Config keys whose value is a file path: relative ones resolve against the config's folder,
+#: but against the working directory when given with ``--set`` (the user typed them there).
+PATH_KEYS = ("preset_file", "input.pulses_csv", "input.drive_csv", "input.path")
+#: Parameter keys a parameter file may leave out (they have defaults or are alternatives).
+_SIM_FIELDS = {
+    "duration_s": Field(float, 0.0, INF, lo_open=True, doc="simulated time, s"),
+    "dt_s": Field(float, 0.0, 0.01, lo_open=True, doc="integration step, s"),
+    "output_dt_s": Field(float, 0.0, INF, lo_open=True, doc="output sample spacing, s"),
+    "lump": Field(bool),
+}
+_TIME0 = Field(float, 0.0, INF)                       # a time >= 0, s
+_TIME_POS = Field(float, 0.0, INF, lo_open=True)     # a time > 0, s
+_NUMBER = Field(float)                                # any finite number
+_SEED = Field(int, 0, INF, doc="random seed of the inter-spike-interval jitter")
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _check_keys(section: str, table: Mapping, allowed: Sequence[str], problem: str = "unknown key") -> None:
+    for k in table:
+        if k not in allowed:
+            where = f"{section}.{k}" if section else k
+            raise InputError(where, problem, ", ".join(allowed))
+
+
+def _table(field_name: str, value: Any) -> dict:
+    if not isinstance(value, Mapping):
+        raise InputError(field_name, f"expected a table, got {value!r}", "a TOML table { ... }")
+    return dict(value)
+
+
+def _choice(field_name: str, value: Any, choices: Sequence[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise InputError(field_name, f"unknown value {value!r}", ", ".join(choices))
+    return value
+
+
+def _path_value(field_name: str, value: Any, base_dir: Path) -> Path:
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(field_name, f"expected a file path, got {value!r}", "a path string")
+    p = Path(os.path.expanduser(value))
+    return p if p.is_absolute() else base_dir / p
+
+
+def _existing_file(field_name: str, path: Path, allowed: str = "an existing file") -> Path:
+    if not path.exists():
+        raise InputError(field_name, f"{path}: file not found", allowed)
+    if not path.is_file():
+        raise InputError(field_name, f"{path}: not a regular file", allowed)
+    return path
+
+
+def _read_toml(path: Path, field_name: str) -> dict:
+    """Parse a TOML file; a syntax error names the file and TOML's line and column."""
+    _existing_file(field_name, path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(str(path), f"malformed TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise InputError(str(path), "not a UTF-8 text file") from None
+    except OSError as e:
+        raise InputError(str(path), f"cannot read file ({e.strerror or e})") from None
+
+
+def _flatten_overrides(d: Mapping, prefix: str = "") -> dict[str, Any]:
+    """Nested override tables -> dotted keys (lists, e.g. ``anatomy.submuscles``, stay whole)."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten_overrides(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _set_nested(d: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    for j, p in enumerate(parts[:-1]):
+        nxt = d.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise InputError(".".join(parts[:j + 1]), "is not a table, cannot set a key inside it")
+        d = nxt
+    d[parts[-1]] = value
+
+
+def _read_csv_table(path: Path, field_name: str, headers: Sequence[Sequence[str]]
+                    ) -> tuple[list[str], list[int], list[np.ndarray]]:
+    """Header, line numbers and float columns of a small CSV whose header is one of ``headers``."""
+    from .loaders import csv_columns, read_csv_rows  # the loaders' CSV rules (BOM, '#' lines)
+
+    _existing_file(field_name, path)
+    try:
+        header, rows = read_csv_rows(str(path))
+        if header not in [list(h) for h in headers]:
+            raise InputError(str(path), f"header {','.join(header)!r} not recognised",
+                             " or ".join(",".join(h) for h in headers))
+        if not rows:
+            raise InputError(str(path), "no data row", ">= 1 row")
+        cols = csv_columns(str(path), rows, len(header), header)
+    except InputError as e:
+        raise InputError(field_name, str(e)) from None
+    return header, [line for line, _ in rows], cols
+
+
+# ----------------------------------------------------------------------------- parameters
+
+def _parameters(raw: Mapping, base_dir: Path, param_sets: Mapping[str, Any]) -> tuple[Parameters, str]:
+    """The preset (or parameter file) with ``[parameters]`` and ``--set`` overrides applied."""
+    has_preset, has_file = "preset" in raw, "preset_file" in raw
+    if has_preset and has_file:
+        raise InputError("preset", "give either preset or preset_file, not both",
+                         "one of preset = NAME, preset_file = PATH")
+    if not has_preset and not has_file:
+        raise InputError("preset", "missing", "preset = NAME (" + ", ".join(_params.list_presets())
+                         + ") or preset_file = PATH")
+    if has_preset:
+        name = raw["preset"]
+        if not isinstance(name, str):
+            raise InputError("preset", f"expected a preset name, got {name!r}", ", ".join(_params.list_presets()))
+        base = load_preset(name)
+        source = f"preset {name}"
+    else:
+        path = _existing_file("preset_file", _path_value("preset_file", raw["preset_file"], base_dir))
+        data = _read_toml(path, "preset_file")
+        try:
+            # keys a parameter file leaves out take the shared values (presets/_base.toml)
+            base = _params.load_parameter_file(path, data)
+        except InputError as e:
+            raise InputError(f"preset_file {path}", str(e)) from None
+        source = str(path)
+    over = raw.get("parameters", {})
+    over = _flatten_overrides(_table("parameters", over))
+    over.update(param_sets)
+    return (base.override(over) if over else base), source
+
+
+# ----------------------------------------------------------------------------- settings
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """The ``[simulation]`` section, checked. Times in s."""
+
+    duration_s: float | None   # None only until a .mat recording gives its length
+    dt_s: float
+    output_dt_s: float
+    model: str = "hill"
+    lump: bool = True
+
+
+def _settings(raw: Mapping, params: Parameters) -> SimulationSettings:
+    sim = _table("simulation", raw.get("simulation", {}))
+    _check_keys("simulation", sim, SIMULATION_KEYS)
+    vals = {k: _SIM_FIELDS[k].check(f"simulation.{k}", sim[k]) for k in _SIM_FIELDS if k in sim}
+    model = _choice("simulation.model", sim.get("model", "hill"), MODELS)
+    dt = vals.get("dt_s", params["simulation"]["dt_s"])
+    return SimulationSettings(vals.get("duration_s"), float(dt), float(vals.get("output_dt_s", 1e-3)),
+                              model, bool(vals.get("lump", True)))
+
+
+# ----------------------------------------------------------------------------- input
+
+def _check_input(raw: Mapping, base_dir: Path, params: Parameters) -> dict:
+    """The ``[input]`` table checked: keys, types, ranges; file paths made absolute and checked."""
+    if "input" not in raw:
+        raise InputError("input", "missing section", "an [input] table with kind = " + " | ".join(INPUT_KINDS))
+    inp = _table("input", raw["input"])
+    if "kind" not in inp:
+        raise InputError("input.kind", "missing", ", ".join(INPUT_KINDS))
+    kind = _choice("input.kind", inp["kind"], INPUT_KINDS)
+    _check_keys("input", inp, INPUT_KEYS[kind], f"unknown key for kind {kind!r}")
+    out: dict[str, Any] = {"kind": kind}
+
+    if kind == "stimulation":
+        if ("trains" in inp) == ("pulses_csv" in inp):
+            raise InputError("input", "give exactly one of trains or pulses_csv", "trains = [...] or pulses_csv = PATH")
+        if "trains" in inp:
+            out["trains"] = _check_trains(inp["trains"], params)
+        else:
+            out["pulses_csv"] = _existing_file("input.pulses_csv",
+                                               _path_value("input.pulses_csv", inp["pulses_csv"], base_dir))
+    elif kind == "voluntary":
+        if ("drive" in inp) == ("drive_csv" in inp):
+            raise InputError("input", "give exactly one of drive or drive_csv", "drive = {...} or drive_csv = PATH")
+        if "drive" in inp:
+            out["drive"] = _check_drive(inp["drive"])
+        else:
+            out["drive_csv"] = _existing_file("input.drive_csv",
+                                              _path_value("input.drive_csv", inp["drive_csv"], base_dir))
+        out["seed"] = _SEED.check("input.seed", inp.get("seed", 0))
+    else:
+        if "path" not in inp:
+            raise InputError("input.path", "missing", "a .csv (unit,time_s) or decomposed .mat file")
+        path = _path_value("input.path", inp["path"], base_dir)
+        fmt = _choice("input.format", inp.get("format", "auto"), SPIKE_FORMATS)
+        if fmt == "auto":
+            suffix = path.suffix.lower()
+            if suffix not in (".csv", ".mat"):
+                raise InputError("input.format", f"cannot tell the format of {path.name!r} from its suffix",
+                                 "a .csv or .mat file, or format = csv | mat")
+            fmt = suffix[1:]
+        _existing_file("input.path", path, "an existing .csv or .mat file (set it with --set input.path=FILE)")
+        out.update(path=path, format=fmt, unit_order=_choice("input.unit_order",
+                                                              inp.get("unit_order", "first_discharge"), UNIT_ORDERS))
+        if "unit_order" in inp and fmt != "mat":
+            raise InputError("input.unit_order", "only applies to .mat recordings", "leave it out for CSV")
+    return out
+
+
+def _check_trains(trains: Any, params: Parameters) -> list[Train]:
+    if not isinstance(trains, list) or not trains:
+        raise InputError("input.trains", f"expected a non-empty list of tables, got {trains!r}",
+                         "[{onset_s, duration_s, frequency_Hz, intensity_mA | pulse_width_us}, ...]")
+    s = params["stimulation"]
+    ranges = {"onset_s": _TIME0, "duration_s": _TIME_POS, "frequency_Hz": Field(float, 0.0, INF, lo_open=True)}
+    limits = {"intensity_mA": ("i_max_mA", "mA"), "pulse_width_us": ("pw_max_us", "us")}
+    out = []
+    for j, tr in enumerate(trains):
+        f = f"input.trains[{j}]"
+        tr = _table(f, tr)
+        _check_keys(f, tr, TRAIN_KEYS)
+        for k in ("onset_s", "duration_s", "frequency_Hz"):
+            if k not in tr:
+                raise InputError(f"{f}.{k}", "missing", ranges[k].allowed())
+        if ("intensity_mA" in tr) == ("pulse_width_us" in tr):
+            raise InputError(f, "give exactly one of intensity_mA or pulse_width_us")
+        vals = {}
+        for k, v in tr.items():
+            if k in limits:  # the stimulator's limit: say which parameter sets it
+                x = _NUMBER.check(f"{f}.{k}", v)
+                lim, unit = limits[k]
+                hi = s[lim]
+                if not 0.0 <= x <= hi:
+                    raise InputError(f"{f}.{k}", f"{x:g} out of range", f"[0, {hi:g}] {unit} (stimulation.{lim})")
+                vals[k] = x
+            else:
+                vals[k] = ranges[k].check(f"{f}.{k}", v)
+        out.append(Train(**vals))
+    if len({t.intensity_mA is None for t in out}) > 1:
+        raise InputError("input.trains", "mixes intensity and pulse-width trains", "all intensity_mA or all pulse_width_us")
+    return out
+
+
+def _check_drive(drive: Any) -> Drive:
+    d = _table("input.drive", drive)
+    shape = _choice("input.drive.shape", d.pop("shape", "ramp_plateau_ramp"), tuple(DRIVE_SHAPES))
+    _check_keys("input.drive", d, ("shape",) + DRIVE_SHAPES[shape])
+    if shape == "points":
+        for k in ("time_s", "percent"):
+            v = d.get(k)
+            if not isinstance(v, list) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v):
+                raise InputError(f"input.drive.{k}", f"expected a list of numbers, got {v!r}", "[x0, x1, ...]")
+        return Drive(np.array(d["time_s"], float), np.array(d["percent"], float))
+    if "level_percent" not in d:
+        raise InputError("input.drive.level_percent", "missing", "[0, 100] % MVC")
+    ranges = {"level_percent": Field(float, 0.0, 100.0), "ramp_up_s": _TIME_POS, "ramp_down_s": _TIME_POS,
+              "plateau_s": _TIME0, "onset_s": _TIME0, "rest_after_s": _TIME0}
+    vals = {k: ranges[k].check(f"input.drive.{k}", v) for k, v in d.items()}
+    return Drive.ramp_plateau_ramp(**vals)
+
+
+def _drive_from_csv(path: Path) -> Drive:
+    _, lines, (t, e) = _read_csv_table(path, "input.drive_csv", [("time_s", "percent")])
+    bad = (e < 0) | (e > 100)
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InputError("input.drive_csv", f"{path}: line {lines[j]}: percent {e[j]:g} out of range", "[0, 100] % MVC")
+    bad = np.diff(t) <= 0
+    if bad.any():
+        j = int(np.argmax(bad)) + 1
+        raise InputError("input.drive_csv", f"{path}: line {lines[j]}: time {t[j]:g} s does not increase",
+                         "strictly increasing times")
+    if t.size < 2:
+        raise InputError("input.drive_csv", f"{path}: {t.size} row", ">= 2 rows")
+    try:
+        return Drive(t, e)
+    except InputError as err:
+        raise InputError("input.drive_csv", f"{path}: {err}") from None
+
+
+def _stimulation_from_csv(path: Path, params: Parameters) -> Stimulation:
+    header, lines, (t, x) = _read_csv_table(path, "input.pulses_csv",
+                                            [("time_s", "intensity_mA"), ("time_s", "pulse_width_us")])
+    f = "input.pulses_csv"
+    if np.any(t < 0):
+        j = int(np.argmax(t < 0))
+        raise InputError(f, f"{path}: line {lines[j]}: negative time {t[j]:g} s", "times >= 0")
+    bad = np.diff(t) < 0
+    if bad.any():
+        j = int(np.argmax(bad)) + 1
+        raise InputError(f, f"{path}: line {lines[j]}: time {t[j]:g} s is before the previous pulse",
+                         "non-decreasing times")
+    s = params["stimulation"]
+    key = "i_max_mA" if header[1] == "intensity_mA" else "pw_max_us"
+    bad = (x < 0) | (x > s[key])
+    if bad.any():
+        j = int(np.argmax(bad))
+        raise InputError(f, f"{path}: line {lines[j]}: {header[1]} {x[j]:g} out of range",
+                         f"[0, {s[key]:g}] {header[1].split('_')[-1]} (stimulation.{key})")
+    if header[1] == "intensity_mA":
+        return Stimulation.from_pulses(t, intensity_mA=x, params=params)
+    return Stimulation.from_pulses(t, pulse_width_us=x, params=params)
+
+
+# ----------------------------------------------------------------------------- the config
+
+@dataclass
+class SimulationConfig:
+    """A checked simulation config. Build with :func:`load_config` (or :meth:`from_dict`).
+
+    ``params``: the parameter set; ``input``: the checked ``[input]`` table (``kind`` plus
+    ``trains`` (list of :class:`Train`) | ``pulses_csv`` | ``drive`` (:class:`Drive`) | ``drive_csv``
+    | ``path``/``format``/``unit_order``, paths absolute); ``simulation``: the settings (duration
+    filled in from a .mat recording when not given); ``base_dir``: where relative paths resolved;
+    ``recording``: the :class:`~neuromech.loaders.DecomposedRecording` of a .mat input, else None.
+    """
+
+    params: Parameters
+    input: dict
+    simulation: SimulationSettings
+    base_dir: Path
+    source: Path | None = None
+    parameter_source: str = ""
+    description: str = ""
+    recording: Any = None
+    _built: tuple | None = field(default=None, repr=False, compare=False)
+
+    # -- construction ------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, raw: Mapping, base_dir: str | os.PathLike = ".", sets: Iterable[str] = (),
+                  source: Path | None = None) -> "SimulationConfig":
+        """Check a config given as a dict (the parsed TOML) and build its muscle and spike trains."""
+        base_dir = Path(base_dir).resolve()
+        raw, param_sets = _apply_sets(_table("config", raw), sets)
+        _check_keys("", raw, TOP_KEYS)
+        desc = raw.get("description", "")
+        if not isinstance(desc, str):
+            raise InputError("description", f"expected a string, got {desc!r}")
+        params, psource = _parameters(raw, base_dir, param_sets)
+        settings = _settings(raw, params)
+        inp = _check_input(raw, base_dir, params)
+        cfg = cls(params, inp, settings, base_dir, source, psource, desc)
+        cfg.build()  # reads the input files and makes the spike trains: every InputError now
+        return cfg
+
+    # -- build and run -----------------------------------------------------------------
+    def build(self) -> tuple[Muscle, SpikeTrains]:
+        """The muscle and its spike trains (made once, then cached)."""
+        if self._built is not None:
+            return self._built
+        muscle = Muscle.from_parameters(self.params)
+        inp, kind = self.input, self.input["kind"]
+        sim = self.simulation
+        if kind == "spike_trains":
+            spikes = self._load_spikes(muscle)
+            if sim.duration_s is None:
+                if self.recording is None:
+                    raise InputError("simulation.duration_s", "missing (only a .mat recording gives a default)",
+                                     "a time > 0 s")
+                sim = self.simulation = SimulationSettings(self.recording.duration_s, sim.dt_s, sim.output_dt_s,
+                                                           sim.model, sim.lump)
+        elif sim.duration_s is None:
+            raise InputError("simulation.duration_s", "missing", "a time > 0 s")
+        _check_grid(sim)
+        if kind == "stimulation":
+            stim = (Stimulation.from_trains(inp["trains"], self.params) if "trains" in inp
+                    else _stimulation_from_csv(inp["pulses_csv"], self.params))
+            spikes = stim.spike_trains(muscle, self.params)
+        elif kind == "voluntary":
+            drive = inp["drive"] if "drive" in inp else _drive_from_csv(inp["drive_csv"])
+            spikes = voluntary_spike_trains(muscle, drive, self.params, sim.duration_s, seed=inp["seed"])
+        self._built = (muscle, spikes)
+        return self._built
+
+    def _load_spikes(self, muscle: Muscle) -> SpikeTrains:
+        from .loaders import load_decomposed_mat, load_spike_csv
+
+        path, n = self.input["path"], muscle.n_units
+        try:
+            if self.input["format"] == "csv":
+                return load_spike_csv(path, n_units=n)
+            order = None if self.input["unit_order"] == "file" else "first_discharge"
+            rec = load_decomposed_mat(path, unit_order=order)  # pool = the file's units, placed below
+        except InputError as e:
+            raise InputError("input.path", str(e)) from None
+        m = rec.spikes.n_units
+        if m > n:
+            raise InputError("input.path", f"{path}: {m} decomposed units, more than the muscle's {n}",
+                             f"anatomy.n_units >= {m}")
+        self.recording = rec
+        # the recorded units become pool units 1..m (the smallest, recruited first); the rest stay silent
+        return SpikeTrains.from_lists([rec.spikes.unit(i) for i in range(m)], n_units=n, field=str(path))
+
+    def run(self, model: str | None = None) -> Result:
+        """Simulate with the config's model, or ``model`` ("hill" | "twitch"); returns the Result."""
+        model = _choice("--model", model, MODELS) if model is not None else self.simulation.model
+        muscle, spikes = self.build()
+        sim = self.simulation
+        t0 = time.perf_counter()
+        if model == "hill":
+            from .simulate import simulate
+
+            res = simulate(muscle, spikes, self.params, sim.duration_s, dt_s=sim.dt_s,
+                           output_dt_s=sim.output_dt_s, lump=sim.lump)
+        else:
+            from .twitch import simulate_twitch
+
+            # the twitch model is evaluated at the sample times themselves: use the output grid
+            res = simulate_twitch(muscle, spikes, self.params, sim.duration_s, dt_s=sim.output_dt_s)
+        res.info.update(config=str(self.source) if self.source else None, parameters=self.parameter_source,
+                        input_kind=self.input["kind"], run_wall_s=time.perf_counter() - t0)
+        res.info.setdefault("n_units", muscle.n_units)
+        res.info.setdefault("n_spikes", int(spikes.times.size))
+        return res
+
+
+def _check_grid(sim: SimulationSettings) -> None:
+    from .simulate import check_times
+
+    check_times(sim.duration_s, sim.dt_s, sim.output_dt_s)
+    n = sim.duration_s / sim.dt_s
+    if n > 1e9:  # a typo (duration in ms?) must not start a day-long run
+        raise InputError("simulation.duration_s", f"{sim.duration_s:g} s is {n:.3g} steps of {sim.dt_s:g} s",
+                         "at most 1e9 steps")
+
+
+def _apply_sets(raw: dict, sets: Iterable[str]) -> tuple[dict, dict[str, Any]]:
+    """Apply ``--set key=value``: config keys (input, simulation, preset, preset_file,
+    description) go into a copy of the config; everything else is a parameter override, returned
+    apart (dotted key -> value) so that it applies after ``[parameters]``."""
+    import copy
+
+    raw = copy.deepcopy(raw)
+    param_sets: dict[str, Any] = {}
+    for text in sets:
+        key, value = parse_assignment(text)
+        if not key:
+            raise InputError("--set", f"empty key in {text!r}", "section.key=value")
+        head = key.split(".", 1)[0]
+        if "." not in key and key not in TOP_KEYS:
+            raise InputError(f"--set {key}", "unknown key",
+                             "preset, preset_file, description, input.KEY, simulation.KEY or a parameter SECTION.KEY")
+        if head in ("input", "simulation", "preset", "preset_file", "description"):
+            if key in ("input", "simulation"):
+                raise InputError(f"--set {key}", "is a section", f"{key}.KEY=VALUE")
+            if key in PATH_KEYS and isinstance(value, str):
+                value = os.path.abspath(os.path.expanduser(value))  # typed relative to the cwd
+            if key in ("preset", "preset_file"):  # a base chosen on the command line replaces the file's
+                raw.pop("preset_file" if key == "preset" else "preset", None)
+            _set_nested(raw, key, value)
+        else:
+            key = "" if key == "parameters" else key.removeprefix("parameters.")
+            if isinstance(value, dict):  # --set anatomy.type_fractions={S=0.4, ...}
+                param_sets.update(_flatten_overrides(value, key + "." if key else ""))
+            elif not key:
+                raise InputError("--set parameters", "is a section", "parameters={...} or SECTION.KEY=VALUE")
+            else:
+                param_sets[key] = value
+    return raw, param_sets
+
+
+def load_config(path: str | os.PathLike, sets: Sequence[str] = ()) -> SimulationConfig:
+    """Read, check and build the config at ``path``; ``sets`` are ``section.key=value`` overrides.
+
+    Raises :class:`InputError` (one line, naming the field) on any problem, before any simulation.
+    """
+    p = Path(path)
+    data = _read_toml(p, "config")
+    return SimulationConfig.from_dict(data, base_dir=p.resolve().parent, sets=sets, source=p)
+
+
+# ----------------------------------------------------------------------------- writing
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)  # shortest round-trip text, valid TOML (1e-05, 300.0)
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON escapes are valid TOML basic-string escapes
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {type(v).__name__} as TOML")
+
+
+def dump_parameters(data: Mapping) -> str:
+    """A parameter set as TOML text, in the preset layout (loadable as ``preset_file``)."""
+    lines: list[str] = []
+
+    def is_table_list(v):
+        return isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v)
+
+    def emit(prefix: str, table: Mapping) -> None:
+        scalars = [(k, v) for k, v in table.items() if not isinstance(v, Mapping) and not is_table_list(v)]
+        if prefix and (scalars or not table):
+            lines.append("")
+            lines.append(f"[{prefix}]")
+        for k, v in scalars:
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in table.items():
+            sub = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, Mapping):
+                emit(sub, v)
+            elif is_table_list(v):
+                for item in v:
+                    lines.append("")
+                    lines.append(f"[[{sub}]]")
+                    for kk, vv in item.items():
+                        lines.append(f"{kk} = {_toml_value(vv)}")
+
+    emit("", data)
+    return "\n".join(lines).lstrip("\n") + "\n"

@@ -1,0 +1,414 @@
+"""The ``neuromech`` command: simulate, presets, reproduce; one-line errors, exit code 2, no output."""
+import os
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+import neuromech
+from neuromech import cli
+from neuromech.parameters import load_preset
+from neuromech.result import HILL_COLUMNS, TWITCH_COLUMNS
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "configs"
+#: example -> the --set that keeps it short (a window with force in it; < 1 s of CPU)
+SHORT = {
+    "fusion_M1_50Hz.toml": ["simulation.duration_s=0.3"],
+    "voluntary_50mvc.toml": ["simulation.duration_s=1.0"],
+    "fes_protocol.toml": ["simulation.duration_s=1.0"],
+}
+
+
+def data_dir() -> Path:
+    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
+    if d.is_dir():
+        return d
+    env = os.environ.get("NEUROMECH_DATA")
+    if env:
+        e = Path(env)
+        return e / "decomposed-hdsemg" if (e / "decomposed-hdsemg").is_dir() else e
+    return d
+
+
+def real_mat(name: str = "TA_35_D.mat") -> Path:
+    p = data_dir() / name
+    if not p.is_file():
+        pytest.skip(f"{name} not available (set NEUROMECH_DATA)")
+    return p
+
+
+def run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def header(path: Path) -> tuple:
+    with open(path) as f:
+        return tuple(f.readline().strip().split(","))
+
+
+def assert_user_error(capsys, out_file: Path, field: str, *argv) -> str:
+    """Exit code 2, one stderr line ``neuromech: error: ...`` naming ``field``, no output file."""
+    code, out, err = run(capsys, *argv)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("neuromech: error: "), err
+    assert field in lines[0], err
+    assert "Traceback" not in err
+    assert not out_file.exists()
+    assert not [p for p in out_file.parent.glob(".tmp-*")]  # no half-written temporary either
+    return lines[0]
+
+
+STIM = """
+preset = "fusion_M1"
+[input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.2, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+[simulation]
+duration_s = 0.2
+"""
+
+
+def write(tmp_path, name, text) -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+# ----------------------------------------------------------------------------- simulate
+
+@pytest.mark.parametrize("name", sorted(SHORT))
+def test_examples_run(tmp_path, capsys, name):
+    out = tmp_path / "out.csv"
+    sets = [a for s in SHORT[name] for a in ("--set", s)]
+    code, _, err = run(capsys, "simulate", EXAMPLES / name, "-o", out, *sets)
+    assert code == 0, err
+    assert header(out) == HILL_COLUMNS
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    assert data.shape[1] == len(HILL_COLUMNS) and data[-1, 0] == pytest.approx(float(SHORT[name][0].split("=")[1]))
+    assert data[:, 1].max() > 0.1  # some force in the window
+    line = err.strip()
+    assert "\n" not in line and "peak force" in line and "units" in line and "groups" in line and "wall" in line
+
+
+@pytest.mark.data
+def test_mat_example_runs_with_the_real_recording(tmp_path, capsys):
+    mat = real_mat()
+    out = tmp_path / "ta.csv"
+    code, _, err = run(capsys, "simulate", EXAMPLES / "spike_trains_from_mat.toml", "-o", out,
+                       "--set", f"input.path={mat}", "--set", "simulation.duration_s=3")
+    assert code == 0, err
+    assert header(out) == HILL_COLUMNS
+
+
+def test_mat_example_without_a_path_says_how_to_give_one(tmp_path, capsys):
+    out = tmp_path / "ta.csv"
+    msg = assert_user_error(capsys, out, "input.path", "simulate", EXAMPLES / "spike_trains_from_mat.toml", "-o", out)
+    assert "--set input.path=FILE" in msg
+
+
+def test_twitch_columns(tmp_path, capsys):
+    out = tmp_path / "tw.csv"
+    code, _, err = run(capsys, "simulate", EXAMPLES / "fusion_M1_50Hz.toml", "-o", out, "--model", "twitch",
+                       "--set", "simulation.duration_s=0.3")
+    assert code == 0, err
+    assert header(out) == TWITCH_COLUMNS
+    assert np.loadtxt(out, delimiter=",", skiprows=1)[:, 1].max() > 1
+
+
+def test_same_config_and_seed_give_identical_bytes(tmp_path, capsys):
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    argv = ["simulate", EXAMPLES / "voluntary_50mvc.toml", "--set", "simulation.duration_s=1.0"]
+    assert run(capsys, *argv, "-o", a)[0] == 0
+    assert run(capsys, *argv, "-o", b)[0] == 0
+    assert run(capsys, *argv, "-o", c, "--set", "input.seed=1")[0] == 0
+    assert a.read_bytes() == b.read_bytes()
+    assert a.read_bytes() != c.read_bytes()  # the seed does reach the spike trains
+
+
+def test_parameter_set_changes_the_force(tmp_path, capsys):
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    cfg = write(tmp_path, "c.toml", STIM)
+    assert run(capsys, "simulate", cfg, "-o", a)[0] == 0
+    assert run(capsys, "simulate", cfg, "-o", b, "--set", "mechanics.F_max_N=600")[0] == 0
+    fa = np.loadtxt(a, delimiter=",", skiprows=1)[:, 1]
+    fb = np.loadtxt(b, delimiter=",", skiprows=1)[:, 1]
+    assert fb.max() > 1.2 * fa.max()
+
+
+def test_plot(tmp_path, capsys):
+    out, fig = tmp_path / "o.csv", tmp_path / "f.png"
+    code, _, err = run(capsys, "simulate", write(tmp_path, "c.toml", STIM), "-o", out, "--plot", fig)
+    assert code == 0, err
+    assert out.exists() and fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_output_folder_is_created(tmp_path, capsys):
+    out = tmp_path / "new" / "dir" / "o.csv"
+    assert run(capsys, "simulate", write(tmp_path, "c.toml", STIM), "-o", out)[0] == 0
+    assert header(out) == HILL_COLUMNS
+
+
+# ----------------------------------------------------------------------------- user errors
+
+def _mat(path: Path, n_mu: int) -> Path:
+    pulses = np.empty((1, n_mu), dtype=object)
+    for j in range(n_mu):
+        pulses[0, j] = np.array([[100.0 + j, 400.0 + j]])
+    scipy.io.savemat(path, {"fsamp": np.array([[2048.0]]), "MUPulses": pulses, "ref_signal": np.zeros((1, 1024))})
+    return path
+
+
+def _spikes_cfg(path: str) -> str:
+    return f'preset = "fusion_M1"\n[input]\nkind = "spike_trains"\npath = "{path}"\n[simulation]\nduration_s = 0.1\n'
+
+
+def _vol_cfg(drive: str) -> str:
+    return f'preset = "fusion_M1"\n[input]\nkind = "voluntary"\n{drive}\n[simulation]\nduration_s = 0.3\n'
+
+
+def _pulses_cfg() -> str:
+    return 'preset = "fusion_M1"\n[input]\nkind = "stimulation"\npulses_csv = "p.csv"\n[simulation]\nduration_s = 0.1\n'
+
+
+#: (id, config text, extra files {name: text}, --set list, field the message must name)
+BAD = [
+    ("unknown top-level key", "colour = 1\n" + STIM, {}, [], "colour"),
+    ("unknown input key", STIM.replace('kind = "stimulation"', 'kind = "stimulation"\namplitude = 1'), {}, [],
+     "input.amplitude"),
+    ("unknown simulation key", STIM + "solver = 'rk4'\n", {}, [], "simulation.solver"),
+    ("unknown parameter in [parameters]", STIM + "[parameters]\nmechanics = { Fmax_N = 1.0 }\n", {}, [],
+     "mechanics.Fmax_N"),
+    ("unknown parameter with --set", STIM, {}, ["calcium.S.tau_3_s=0.1"], "calcium.S.tau_3_s"),
+    ("unknown preset", STIM.replace("fusion_M1", "soleus"), {}, [], "preset"),
+    ("missing preset_file", STIM.replace('preset = "fusion_M1"', 'preset_file = "nothere.toml"'), {}, [],
+     "preset_file"),
+    ("malformed preset_file", STIM.replace('preset = "fusion_M1"', 'preset_file = "m.toml"'),
+     {"m.toml": "[mechanics\n"}, [], "m.toml"),
+    ("missing duration", STIM.replace("duration_s = 0.2\n", "", 1).replace("[simulation]\nduration_s = 0.2", ""),
+     {}, [], "simulation.duration_s"),
+    ("bad kind", STIM, {}, ["input.kind=magnetic"], "input.kind"),
+    ("type fractions not summing to 1", STIM, {}, ["anatomy.type_fractions.FF=0.5"], "anatomy.type_fractions"),
+    ("negative type fraction", STIM, {}, ["anatomy.type_fractions={S=0.5, FR=0.6, FI=0.0, FF=-0.1}"],
+     "anatomy.type_fractions.FF"),
+    ("N < 1", STIM, {}, ["anatomy.n_units=0"], "anatomy.n_units"),
+    ("dt <= 0", STIM, {}, ["simulation.dt_s=-1e-4"], "simulation.dt_s"),
+    ("duration <= 0", STIM, {}, ["simulation.duration_s=0"], "simulation.duration_s"),
+    ("intensity above i_max", STIM.replace("intensity_mA = 3.15", "intensity_mA = 3.2"), {}, [],
+     "input.trains[0].intensity_mA"),
+    ("intensity above a lowered i_max", STIM, {}, ["stimulation.i_max_mA=3.0"], "input.trains[0].intensity_mA"),
+    ("negative intensity", STIM.replace("intensity_mA = 3.15", "intensity_mA = -0.1"), {}, [],
+     "input.trains[0].intensity_mA"),
+    ("pulse intensity above i_max in a CSV", _pulses_cfg(), {"p.csv": "time_s,intensity_mA\n0.1,3.5\n"}, [],
+     "input.pulses_csv"),
+    ("unsorted pulse times", _pulses_cfg(), {"p.csv": "time_s,intensity_mA\n0.2,1\n0.1,1\n"}, [],
+     "input.pulses_csv"),
+    ("missing pulses file", _pulses_cfg(), {}, [], "input.pulses_csv"),
+    ("NaN spike time", _spikes_cfg("s.csv"), {"s.csv": "unit,time_s\n1,0.1\n2,nan\n"}, [], "input.path"),
+    ("negative spike time", _spikes_cfg("s.csv"), {"s.csv": "unit,time_s\n1,-0.1\n"}, [], "input.path"),
+    ("spike unit out of range", _spikes_cfg("s.csv"), {"s.csv": "unit,time_s\n1,0.1\n501,0.2\n"}, [],
+     "input.path"),
+    ("missing spike file", _spikes_cfg("gone.csv"), {}, [], "input.path"),
+    ("unknown spike file format", _spikes_cfg("s.txt"), {"s.txt": "unit,time_s\n1,0.1\n"}, [], "input.format"),
+    ("mat with more units than the muscle", _spikes_cfg("r.mat"), {"r.mat": None}, ["anatomy.n_units=4"],
+     "input.path"),
+    ("drive level above 100", _vol_cfg("drive = { level_percent = 120 }"), {}, [], "input.drive.level_percent"),
+    ("drive points below 0", _vol_cfg('drive = { shape = "points", time_s = [0, 1], percent = [0, -5] }'), {}, [],
+     "input.drive.percent"),
+    ("drive times unsorted", _vol_cfg('drive = { shape = "points", time_s = [0, 1, 0.5], percent = [0, 5, 5] }'),
+     {}, [], "input.drive.time_s"),
+    ("drive csv above 100", _vol_cfg('drive_csv = "d.csv"'), {"d.csv": "time_s,percent\n0,0\n1,150\n"}, [],
+     "input.drive_csv"),
+    ("bad seed", _vol_cfg("drive = { level_percent = 20 }\nseed = -1"), {}, [], "input.seed"),
+    ("bad --model", STIM, {}, [], "--model"),
+]
+
+
+@pytest.mark.parametrize("text, files, sets, field", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_user_errors(tmp_path, capsys, text, files, sets, field):
+    for name, content in files.items():
+        if name.endswith(".mat"):
+            _mat(tmp_path / name, n_mu=5)
+        else:
+            write(tmp_path, name, content)
+    cfg = write(tmp_path, "c.toml", text)
+    out = tmp_path / "out.csv"
+    extra = ["--model", "fem"] if field == "--model" else []
+    assert_user_error(capsys, out, field, "simulate", cfg, "-o", out, *[a for s in sets for a in ("--set", s)],
+                      *extra)
+
+
+def test_malformed_config_names_file_and_line(tmp_path, capsys):
+    cfg = write(tmp_path, "c.toml", STIM.replace("[simulation]", "[simulation"))
+    out = tmp_path / "out.csv"
+    msg = assert_user_error(capsys, out, str(cfg), "simulate", cfg, "-o", out)
+    assert "malformed TOML" in msg and "line 6" in msg  # STIM starts with a blank line
+
+
+def test_missing_config(tmp_path, capsys):
+    out = tmp_path / "out.csv"
+    assert_user_error(capsys, out, "nothere.toml", "simulate", tmp_path / "nothere.toml", "-o", out)
+
+
+def test_output_is_a_directory(tmp_path, capsys):
+    (tmp_path / "d").mkdir()
+    out = tmp_path / "d"
+    code, _, err = run(capsys, "simulate", write(tmp_path, "c.toml", STIM), "-o", out)
+    assert code == 2 and err.count("\n") == 1 and "-o" in err and "is a directory" in err
+    assert list(out.iterdir()) == []
+
+
+def test_output_under_a_file(tmp_path, capsys):
+    blocker = write(tmp_path, "f", "")
+    out = blocker / "o.csv"
+    code, _, err = run(capsys, "simulate", write(tmp_path, "c.toml", STIM), "-o", out)
+    assert code == 2 and err.count("\n") == 1 and "not a directory" in err
+
+
+def test_bad_plot_format_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "o.csv"
+    assert_user_error(capsys, out, "--plot", "simulate", write(tmp_path, "c.toml", STIM), "-o", out,
+                      "--plot", tmp_path / "fig.xyz")
+    assert not (tmp_path / "fig.xyz").exists()
+
+
+def test_usage_errors_are_one_line(capsys):
+    for argv in (["simulate"], ["frobnicate"], ["simulate", "c.toml"], ["presets", "--bogus"]):
+        code, _, err = run(capsys, *argv)
+        assert code == 2 and err.count("\n") == 1 and err.startswith("neuromech: error: "), (argv, err)
+
+
+def test_no_command_prints_help(capsys):
+    code, _, err = run(capsys)
+    assert code == 2 and "simulate" in err
+
+
+def test_version(capsys):
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out.strip() == f"neuromech {neuromech.__version__}"
+
+
+# ----------------------------------------------------------------------------- presets
+
+def test_presets_lists_the_bundled_ones(capsys):
+    code, out, _ = run(capsys, "presets")
+    assert code == 0
+    names = [line.split()[0] for line in out.splitlines()]
+    assert {"fusion_M1", "fusion_M2", "quadriceps", "tibialis"} <= set(names)
+    assert "Table 3" in out  # descriptions come along
+
+
+def test_presets_keys(capsys):
+    code, out, _ = run(capsys, "presets", "--keys")
+    assert code == 0
+    line = next(l for l in out.splitlines() if l.startswith("mechanics.F_max_N "))
+    assert "(0, inf]" in line and "maximal muscle force" in line
+    assert "anatomy.type_fractions.S" in out and "anatomy.submuscles[].n_units" in out
+
+
+def test_presets_show_is_loadable_toml(capsys, tmp_path):
+    code, out, _ = run(capsys, "presets", "--show", "quadriceps")
+    assert code == 0
+    assert tomllib.loads(out) == dict(load_preset("quadriceps"))
+
+
+def test_presets_show_unknown(capsys):
+    code, _, err = run(capsys, "presets", "--show", "soleus")
+    assert code == 2 and err.count("\n") == 1 and "preset" in err and "fusion_M1" in err
+
+
+# ----------------------------------------------------------------------------- reproduce
+
+@pytest.fixture
+def fake_studies(monkeypatch):
+    """A stand-in neuromech.studies (the real one is written separately): records its calls."""
+    mod = types.ModuleType("neuromech.studies")
+    mod.STUDY_NAMES = ("fusion", "fes")
+    mod.calls = []
+    mod.run_study = lambda name, out_dir: mod.calls.append((name, Path(out_dir)))
+    monkeypatch.setitem(sys.modules, "neuromech.studies", mod)
+    monkeypatch.setattr(neuromech, "studies", mod, raising=False)
+    return mod
+
+
+def test_reproduce_one_and_all(fake_studies, tmp_path, capsys):
+    assert run(capsys, "reproduce", "fes", "--out", tmp_path)[0] == 0
+    assert fake_studies.calls == [("fes", tmp_path)]
+    fake_studies.calls.clear()
+    assert run(capsys, "reproduce", "all", "--out", tmp_path)[0] == 0
+    assert [c[0] for c in fake_studies.calls] == ["fusion", "fes"]
+
+
+def test_reproduce_all_uses_run_all_when_there(fake_studies, tmp_path, capsys):
+    fake_studies.run_all = lambda out_dir: fake_studies.calls.append(("run_all", Path(out_dir)))
+    assert run(capsys, "reproduce", "all", "--out", tmp_path)[0] == 0
+    assert fake_studies.calls == [("run_all", tmp_path)]
+
+
+def test_reproduce_failed_study_is_one_line(fake_studies, tmp_path, capsys):
+    def boom(out_dir):
+        raise RuntimeError("studies failed: fes (see summary.json)")
+    fake_studies.run_all = boom
+    code, _, err = run(capsys, "reproduce", "all", "--out", tmp_path)
+    assert code == 1 and err.count("\n") == 1 and "fes" in err
+
+
+def test_reproduce_real_study_names(capsys, tmp_path):
+    try:
+        from neuromech.studies import STUDY_NAMES
+    except ImportError:
+        pytest.skip("neuromech.studies not there yet")
+    code, _, err = run(capsys, "reproduce", "fig99", "--out", tmp_path / "o")
+    assert code == 2 and err.count("\n") == 1 and ", ".join(STUDY_NAMES) in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_reproduce_unknown_study(fake_studies, tmp_path, capsys):
+    code, _, err = run(capsys, "reproduce", "fig99", "--out", tmp_path)
+    assert code == 2 and err.count("\n") == 1
+    assert "fig99" in err and "fusion, fes, all" in err
+    assert fake_studies.calls == []
+
+
+def test_reproduce_without_studies_package(monkeypatch, tmp_path, capsys):
+    monkeypatch.setitem(sys.modules, "neuromech.studies", None)  # import now fails
+    monkeypatch.delattr(neuromech, "studies", raising=False)
+    code, _, err = run(capsys, "reproduce", "fes", "--out", tmp_path)
+    assert code == 2 and err.count("\n") == 1 and "studies" in err
+
+
+# ----------------------------------------------------------------------------- the real command
+
+def _command() -> list[str]:
+    exe = shutil.which("neuromech")
+    return [exe] if exe else [sys.executable, "-m", "neuromech.cli"]
+
+
+def test_subprocess_simulate_and_error(tmp_path):
+    out = tmp_path / "o.csv"
+    r = subprocess.run(_command() + ["simulate", str(EXAMPLES / "fusion_M1_50Hz.toml"), "-o", str(out),
+                                     "--set", "simulation.duration_s=0.3"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert header(out) == HILL_COLUMNS
+    assert r.stderr.count("\n") == 1 and "peak force" in r.stderr
+    bad = tmp_path / "bad.csv"
+    r = subprocess.run(_command() + ["simulate", str(EXAMPLES / "fusion_M1_50Hz.toml"), "-o", str(bad),
+                                     "--set", "mechanics.F_max_N=-5"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr == "neuromech: error: mechanics.F_max_N: -5.0 out of range (allowed: (0, inf])\n"
+    assert not bad.exists()
