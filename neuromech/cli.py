@@ -199,7 +199,22 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("study", metavar="STUDY")
     q.add_argument("--out", required=True, metavar="DIR")
     q.set_defaults(func=_cmd_reproduce)
+
+    # Commands of the packages built on neuromech (ocp: design-fes; estimation: estimate-drive,
+    # identify) register themselves through the entry-point group "neuromech.commands", so that
+    # neuromech never imports them: each entry point is a function register(subparsers).
+    for ep in _command_plugins():
+        try:
+            ep.load()(sub)
+        except ImportError:  # a plugin whose dependencies are missing: its command is simply absent
+            continue
     return p
+
+
+def _command_plugins():
+    from importlib.metadata import entry_points
+
+    return sorted(entry_points(group="neuromech.commands"), key=lambda e: e.name)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -221,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _error(str(e))
         return 2
     except (SolverError, FloatingPointError) as e:
-        _error(f"simulation failed: {e}")
+        _error(f"{args.command} failed: {e}")
         return 1
     except KeyboardInterrupt:
         _error("interrupted")

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Sequence
 
+import casadi as ca
 import numpy as np
 
 from .anatomy import Muscle
@@ -29,8 +30,29 @@ def peak_rates(rte: np.ndarray, PFR_1_Hz: float, PFRD_Hz: float) -> np.ndarray:
     return PFR_1_Hz - PFRD_Hz * rte / rte[-1]
 
 
-def firing_rates(E_percent, rte: np.ndarray, pfr: np.ndarray, Fr_min_Hz: float) -> np.ndarray:
-    """Fr_i(E) of eq 2 (Hz), 0 below threshold, capped at PFR_i. Shape (N,) + shape(E)."""
+def _is_symbolic(x) -> bool:
+    return isinstance(x, (ca.SX, ca.MX))
+
+
+def smooth_min(a, b, width):
+    """min(a, b) rounded over ``width`` (CasADi or numpy): exact as width -> 0."""
+    lib = ca if _is_symbolic(a) or _is_symbolic(b) else np
+    return 0.5 * (a + b - lib.sqrt((a - b) ** 2 + width ** 2))
+
+
+def firing_rates(E_percent, rte: np.ndarray, pfr: np.ndarray, Fr_min_Hz: float, switches=None):
+    """Fr_i(E) of eq 2 (Hz), 0 below threshold, capped at PFR_i. Shape (N,) + shape(E).
+
+    With a CasADi scalar ``E_percent`` (the drive-estimation surrogate), returns an (N, 1)
+    expression; ``switches`` (a :class:`neuromech.mechanics.Switches`) smooths the threshold step
+    (scale 1 % MVC) and the cap (width 1 Hz) by its sharpness.
+    """
+    if _is_symbolic(E_percent):
+        r, p = ca.DM(rte), ca.DM(pfr)
+        lin = (p - Fr_min_Hz) / (100.0 - r) * (E_percent - r) + Fr_min_Hz
+        if switches is None or switches.sharpness is None:
+            return ca.if_else(E_percent >= r, ca.fmin(lin, p), 0.0)
+        return switches.step(E_percent - r, 1.0) * smooth_min(lin, p, 1.0 / switches.sharpness)
     E = np.asarray(E_percent, dtype=float)
     r, p = rte.reshape(rte.shape + (1,) * E.ndim), pfr.reshape(pfr.shape + (1,) * E.ndim)
     g = (p - Fr_min_Hz) / (100.0 - r)
@@ -163,10 +185,19 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
 
 # ----------------------------------------------------------------------------- evoked
 
-def recruitment_fraction(x, x_max: float, c1: float, c2: float, c3: float) -> np.ndarray:
-    """alpha of eq 3 (x = pulse width) or eq 4 (x = intensity), clipped to [0, 1]."""
+def recruitment_fraction(x, x_max: float, c1, c2, c3, smooth_width: float | None = None):
+    """alpha of eq 3 (x = pulse width) or eq 4 (x = intensity), clipped to [0, 1].
+
+    Works on numpy arrays and on CasADi expressions (x and c1..c3 may be symbols). The curve is
+    positive, so only the upper clip matters (c1 > 1 reaches it): ``smooth_width`` rounds it with
+    :func:`smooth_min` for gradient-based solvers.
+    """
+    if _is_symbolic(x) or any(_is_symbolic(c) for c in (c1, c2, c3)):
+        a = c1 / (1.0 + ca.exp(c2 * (c3 - x / x_max)))
+        return ca.fmin(a, 1.0) if smooth_width is None else smooth_min(a, 1.0, smooth_width)
     x = np.asarray(x, dtype=float)
-    return np.clip(c1 / (1.0 + np.exp(c2 * (c3 - x / x_max))), 0.0, 1.0)
+    a = c1 / (1.0 + np.exp(c2 * (c3 - x / x_max)))
+    return np.minimum(a, 1.0) if smooth_width is None else smooth_min(a, 1.0, smooth_width)
 
 
 def recruited_count(muscle: Muscle, alpha) -> np.ndarray:
@@ -183,6 +214,27 @@ def recruited_count(muscle: Muscle, alpha) -> np.ndarray:
     k = np.clip(k, 1, muscle.n_units)
     lower_closer = (a - cum[k - 1]) <= (cum[k] - a)
     return np.where(lower_closer, k - 1, k)
+
+
+def recruitment_membership(alpha, muscle: Muscle, width: float | None = None):
+    """How much of each unit a recruited fibre fraction ``alpha`` recruits, shape (N,).
+
+    Exact (``width=None``, numpy alpha): 1 for the k largest units of :func:`recruited_count`, else 0.
+    Smooth: ``sigmoid((alpha - c_i) / width)`` with c_i the fibre share of the units larger than
+    unit i plus half its own, i.e. centred where the nearest-count rule switches unit i on; works on
+    a CasADi ``alpha``. Membership m_i scales unit i's calcium release (eq 5 is linear in the spike
+    amplitude), which is how the optimisers see a pulse recruit "part" of a unit.
+    """
+    share = muscle.share
+    larger = np.concatenate([np.cumsum(share[::-1])[::-1][1:], [0.0]])  # share of units above i
+    centre = larger + 0.5 * share
+    if width is None:
+        k = np.asarray(recruited_count(muscle, alpha))
+        n = muscle.n_units
+        return (np.arange(n)[None, :] >= (n - k.reshape(-1, 1))).astype(float).reshape(np.shape(alpha) + (n,))
+    if _is_symbolic(alpha):
+        return 0.5 * (1.0 + ca.tanh(0.5 * (alpha - ca.DM(centre)) / width))
+    return 0.5 * (1.0 + np.tanh(0.5 * (np.asarray(alpha)[..., None] - centre) / width))
 
 
 @dataclass(frozen=True)
