@@ -172,7 +172,10 @@ def _cmd_reproduce(args) -> int:
 
 # ----------------------------------------------------------------------------- parser
 
-def build_parser() -> argparse.ArgumentParser:
+BUILTIN_COMMANDS = ("simulate", "presets", "reproduce")
+
+
+def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Motor-unit-scale multiscale Hill-type muscle model.")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
@@ -203,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     # Commands of the packages built on neuromech (ocp: design-fes; estimation: estimate-drive,
     # identify) register themselves through the entry-point group "neuromech.commands", so that
     # neuromech never imports them: each entry point is a function register(subparsers).
-    for ep in _command_plugins():
+    for ep in (_command_plugins() if plugins else ()):
         try:
             ep.load()(sub)
         except ImportError:  # a plugin whose dependencies are missing: its command is simply absent
@@ -219,7 +222,9 @@ def _command_plugins():
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # the entry-point scan costs ~50 ms: skip it when a built-in command is asked for
+    parser = build_parser(plugins=not (argv and argv[0] in BUILTIN_COMMANDS))
     try:
         args = parser.parse_args(argv)
     except _UsageError as e:

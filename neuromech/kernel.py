@@ -183,7 +183,7 @@ static int run_chunk(const casadi_real** arg, casadi_real** res) {{
   double* rec = res[2];
   double mus[5], mus1[5], mid[{nmid}], xmax = 0.0;
   long e = 0, n, tp, j;
-  memcpy(X, arg[1], sizeof(double) * N_STATE * N_CAP);
+  if (X != arg[1]) memcpy(X, arg[1], sizeof(double) * N_STATE * N_CAP);  /* may be updated in place */
   memcpy(mus, mus_in, sizeof(mus));
   for (n = 0; n < M_STEPS; ++n) {{
     /* spikes arriving inside this step: their filter increments, pre-divided by the decay */

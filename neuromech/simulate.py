@@ -88,7 +88,7 @@ def _events(groups: Groups, params: Parameters, dt: float, decay: np.ndarray):
     for ti, ct in enumerate(cts):
         m = groups.type_index[g_of] == ti
         w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s) / decay[ti]
-    order = np.lexsort((g_of, n))
+    order = np.argsort(n, kind="stable")  # spikes come group by group: ties stay in group order
     return n[order], g_of[order], w[order]
 
 
@@ -181,20 +181,27 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
-        X, mus = X0.ravel(), rest_state(params)
+        # zero-copy calls: CasADi's buffer API on numpy arrays (state updated in place)
+        X, mus = X0.ravel().copy(), rest_state(params)
+        ev_flat, n_ev = ev.reshape(-1), np.zeros(1)
+        rec_buf, xmax_buf = np.zeros(len(kernel.RECORD) * shape.n_rec), np.zeros(1)
+        args = [mus, X, W, np.ascontiguousarray(TP.ravel()), mp, ev_flat, n_ev, ts]
+        buf, f_eval = f.buffer()
+        for i, a in enumerate(args):
+            buf.set_arg(i, memoryview(a))
+        for i, a in enumerate((mus, X, rec_buf, xmax_buf)):
+            buf.set_res(i, memoryview(a))
         records, unit_F, unit_k, xmax = [], [], [], 0.0
         for c in range(n_chunks):
             lo, hi = bounds[c], bounds[c + 1]
             k = hi - lo
-            ev[:] = 0.0
             ev[0, :k] = ev_n[lo:hi] - c * M
             ev[1, :k] = ev_g[lo:hi]
             ev[2:, :k] = ev_w[lo:hi].T
-            out = f(mus, X, W, TP.ravel(), mp, ev.ravel(), float(k), ts)
-            mus = out[0].full().ravel()
-            X = out[1].full().ravel()
-            records.append(out[2].full().reshape(-1, len(kernel.RECORD)))
-            xmax = max(xmax, float(out[3]))
+            n_ev[0] = k
+            f_eval()
+            records.append(rec_buf.reshape(-1, len(kernel.RECORD)).copy())
+            xmax = max(xmax, float(xmax_buf[0]))
             if per_unit:
                 Xs = X.reshape(len(kernel.STATE_ROWS), n_cap)
                 unit_k.append(Xs[kernel.STATE_ROWS.index("k"), slot])

@@ -50,7 +50,10 @@ class SpikeTrains:
             raise InputError(field, f"unit index {int(bad) + 1} out of range", f"1..{n_units}")
         if np.any(~np.isfinite(times)):
             raise InputError(field, "NaN or infinite time", "finite times >= 0")
-        order = np.lexsort((times, units))
+        order = np.argsort(units, kind="stable")
+        u_s, t_s = units[order], times[order]
+        if np.any((np.diff(t_s) < 0) & (np.diff(u_s) == 0)):  # not already time-ordered per unit
+            order = np.lexsort((times, units))
         counts = np.bincount(units.astype(np.int64), minlength=n_units)
         offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         st = cls(int(n_units), times[order], offsets)
