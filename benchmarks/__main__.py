@@ -83,8 +83,8 @@ def reference_force(config: Path, sets: list[str], dt_s: float) -> tuple[np.ndar
     sim = cfg.simulation
     out = []
     for dt in (dt_s, dt_s / 2):
-        r = simulate(muscle, spikes, cfg.params, sim["duration_s"], dt_s=dt,
-                     output_dt_s=sim.get("output_dt_s", 1e-3), lump=False)
+        r = simulate(muscle, spikes, cfg.params, sim.duration_s, dt_s=dt,
+                     output_dt_s=sim.output_dt_s, lump=False)
         out.append(r.force_N)
     return out[0], out[1]
 
@@ -100,7 +100,7 @@ def numpy_baseline(config: Path, sets: list[str], seconds: float = 1.0) -> dict:
     cfg = load_config(config, list(sets))
     muscle, spikes = cfg.build()
     p = cfg.params
-    dt = cfg.simulation.get("dt_s", 1e-4)
+    dt = cfg.simulation.dt_s
     g = build_groups(muscle, spikes, lump=False)
     n = g.n
     mp = mech.MechanicsParams.from_parameters(p)
