@@ -146,16 +146,7 @@ def _read_toml(path: Path, field_name: str) -> dict:
         raise InputError(str(path), f"cannot read file ({e.strerror or e})") from None
 
 
-def _flatten_overrides(d: Mapping, prefix: str = "") -> dict[str, Any]:
-    """Nested override tables -> dotted keys (lists, e.g. ``anatomy.submuscles``, stay whole)."""
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            out.update(_flatten_overrides(v, key + "."))
-        else:
-            out[key] = v
-    return out
+_flatten_overrides = _params.flatten
 
 
 def _set_nested(d: dict, key: str, value: Any) -> None:

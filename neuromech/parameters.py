@@ -148,12 +148,13 @@ SUBMUSCLE_SCHEMA = {
 }
 
 
-def _flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
+def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
+    """Nested tables -> dotted keys (lists, e.g. ``anatomy.submuscles``, stay whole)."""
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, Mapping):
-            out.update(_flatten(v, key + "."))
+            out.update(flatten(v, key + "."))
         else:
             out[key] = v
     return out
@@ -205,7 +206,7 @@ class Parameters(dict):
         return d
 
     def flat(self) -> dict[str, Any]:
-        return _flatten(self)
+        return flatten(self)
 
     # -- overrides ----------------------------------------------------------
     def override(self, changes: Mapping[str, Any] | None = None, **kw) -> "Parameters":

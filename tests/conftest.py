@@ -3,7 +3,29 @@ from pathlib import Path
 
 import pytest
 
-DATA = Path(os.environ.get("NEUROMECH_DATA", Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"))
+
+
+def find_data_dir() -> Path:
+    """The decomposed-HD-sEMG folder: beside the repo (shared/data), or $NEUROMECH_DATA."""
+    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
+    if d.is_dir():
+        return d
+    env = os.environ.get("NEUROMECH_DATA")
+    if env:
+        e = Path(env)
+        return e / "decomposed-hdsemg" if (e / "decomposed-hdsemg").is_dir() else e
+    return d
+
+
+DATA = find_data_dir()
+
+
+def real_mat(name: str = "TA_35_D.mat") -> Path:
+    """Path of a real recording, or skip the test when the data folder is absent."""
+    p = DATA / name
+    if not p.is_file():
+        pytest.skip(f"{name} not available (set NEUROMECH_DATA)")
+    return p
 
 
 def nrmse(sim, ref):

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import find_data_dir, real_mat
 import scipy.io
 
 try:
@@ -29,22 +31,7 @@ SHORT = {
 }
 
 
-def data_dir() -> Path:
-    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
-    if d.is_dir():
-        return d
-    env = os.environ.get("NEUROMECH_DATA")
-    if env:
-        e = Path(env)
-        return e / "decomposed-hdsemg" if (e / "decomposed-hdsemg").is_dir() else e
-    return d
-
-
-def real_mat(name: str = "TA_35_D.mat") -> Path:
-    p = data_dir() / name
-    if not p.is_file():
-        pytest.skip(f"{name} not available (set NEUROMECH_DATA)")
-    return p
+data_dir = find_data_dir
 
 
 def run(capsys, *argv):

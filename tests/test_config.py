@@ -4,6 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import find_data_dir, real_mat
 import scipy.io
 
 try:
@@ -19,22 +21,7 @@ from neuromech.result import HILL_COLUMNS, TWITCH_COLUMNS
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "configs"
 
 
-def data_dir() -> Path:
-    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
-    if d.is_dir():
-        return d
-    env = os.environ.get("NEUROMECH_DATA")
-    if env:
-        e = Path(env)
-        return e / "decomposed-hdsemg" if (e / "decomposed-hdsemg").is_dir() else e
-    return d
-
-
-def real_mat(name: str = "TA_35_D.mat") -> Path:
-    p = data_dir() / name
-    if not p.is_file():
-        pytest.skip(f"{name} not available (set NEUROMECH_DATA)")
-    return p
+data_dir = find_data_dir
 
 
 def write(tmp_path, name, text) -> Path:

@@ -4,6 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import find_data_dir
 import scipy.io
 
 from neuromech.errors import InputError
@@ -12,15 +14,7 @@ from neuromech.loaders import (DecomposedRecording, load_decomposed_mat, load_fo
 from neuromech.spikes import SpikeTrains
 
 
-def _data_dir() -> Path:
-    d = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
-    if d.is_dir():
-        return d
-    env = os.environ.get("NEUROMECH_DATA")
-    if env:
-        e = Path(env)
-        return e / "decomposed-hdsemg" if (e / "decomposed-hdsemg").is_dir() else e
-    return d
+_data_dir = find_data_dir
 
 
 def _real(name: str) -> Path:
