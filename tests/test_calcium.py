@@ -40,3 +40,11 @@ def test_summation_is_linear():
     u_a = cal.calcium(t, [0.05], ct, 0.005)
     u_b = cal.calcium(t, [0.07], ct, 0.005)
     assert np.allclose(u2 - ct.U_r, (u_a - ct.U_r) + (u_b - ct.U_r))
+
+
+def test_eq6_8_states_hand_values():
+    ct = cal.CalciumType(U_r=5.0, U_c=10.0, R=16.0, tau_1_s=0.004, tau_2_s=0.02)
+    a, b, g = cal.activation_states(np.array([10.0, 9.99, 5.005, 5.0]), ct, 0.01)
+    assert a.tolist() == [1, 0, 0, 0]
+    assert b.tolist() == [0, 1, 0, 0]
+    assert g.tolist() == [0, 0, 1, 1]

@@ -111,3 +111,13 @@ def test_train_pulses_and_validation():
         Stimulation.from_trains([Train(0, 1, 20, intensity_mA=-0.1)], p)
     with pytest.raises(InputError, match="frequency_Hz"):
         Stimulation.from_trains([Train(0, 1, 0, intensity_mA=1)], p)
+
+
+def test_eq3_pulse_width_hand_value():
+    p = load_preset("fusion_M1")
+    st = Stimulation.from_pulses([0.0], pulse_width_us=[250.0], params=p)
+    s = p["stimulation"]
+    expect = s["c1"] / (1 + math.exp(s["c2"] * (s["c3"] - 250.0 / s["pw_max_us"])))
+    assert st.alpha(p)[0] == pytest.approx(expect)
+    with pytest.raises(InputError, match="input.pulse_width_us"):
+        Stimulation.from_pulses([0.0], pulse_width_us=[600.0], params=p)

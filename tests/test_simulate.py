@@ -134,3 +134,15 @@ def test_large_step_falls_back_to_exact_exponential(small):
     fine = simulate(m, sp, p, 0.7, dt_s=1e-4, output_dt_s=2e-3)
     assert fine.info["kernel"]["exp_mode"] == "taylor"
     assert nrmse(r.force_N, fine.force_N) < 0.05
+
+
+def test_eq21_tendon_force_matches_isometric_identity(small):
+    # eq 21 integrated from F_c and dF_c/dt must equal the algebraic form of eq 16-18:
+    # F_e = k_s1 L_c0 (eps0 - eps)/2 - lambda L_c0 eps_dot / 2  (zero initial state)
+    p, m, sp = small
+    r = simulate(m, sp, p, 0.4, output_dt_s=None)
+    mp = mech.MechanicsParams.from_parameters(p)
+    eps, t = r["strain"], r.time_s
+    eps_dot = np.gradient(eps, t)
+    identity = np.array(mech.tendon_force_from_strain(eps, eps_dot, mp)).ravel()
+    assert nrmse(r["tendon_force_N"][5:-5], identity[5:-5]) < 2e-3
