@@ -165,6 +165,12 @@ def pymuscle_anchor(n_units: int, duration_s: float, step_s: float = 1e-3) -> di
     return {"status": "ok", "wall_s": wall, "step_s": step_s, "units": n_units}
 
 
+def _duration(config: Path, sets: list[str]) -> float:
+    from neuromech.config import load_config
+
+    return load_config(config, list(sets)).simulation.duration_s
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="tiny versions of every case (smoke test)")
@@ -185,7 +191,7 @@ def main(argv=None) -> int:
     ref, ref_half = reference_force(cfg, sets_p1, 2.5e-5)
     acc = nrmse(read_force(tmp / "p1.csv"), ref)
     details["P1"] = {**t, "nrmse_vs_per_unit_fine": acc, "reference_halving_nrmse": nrmse(ref, ref_half)}
-    rows.append(("P1 FES protocol", 3250, 28.5 if not quick else 2.5, t, acc,
+    rows.append(("P1 FES protocol", 3250, _duration(cfg, sets_p1), t, acc,
                  f"{PAPER_P1_S / t['wall_s']:.0f}x faster than the paper's 57 min"))
 
     # P2
@@ -197,7 +203,7 @@ def main(argv=None) -> int:
     pm = pymuscle_anchor(3250, 0.1 if quick else 10.0)
     details["P2"] = {**t, "nrmse_vs_fine": acc, "reference_halving_nrmse": nrmse(ref, ref_half),
                      "numpy_baseline": base, "pymuscle": pm}
-    dur = 0.5 if quick else 10.0
+    dur = _duration(cfg, sets_p2)
     units_fired = base["units"]
     ns = t["wall_s"] / (dur / 1e-4 * units_fired) * 1e9
     note = f"{ns:.1f} ns/unit-step whole run; numpy loop {base['ns_per_unit_step']:.1f}"
