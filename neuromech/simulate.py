@@ -176,40 +176,14 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     slot_type = np.searchsorted(ts, np.arange(n_cap), side="right") - 1
     X0[kernel.STATE_ROWS.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
     ts = ts.astype(float)
-    ev = np.zeros((8, e_cap))
     for exp_mode in ("taylor", "exact"):
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
-        # zero-copy calls: CasADi's buffer API on numpy arrays (state updated in place)
-        X, mus = X0.ravel().copy(), rest_state(params)
-        ev_flat, n_ev = ev.reshape(-1), np.zeros(1)
-        rec_buf, xmax_buf = np.zeros(len(kernel.RECORD) * shape.n_rec), np.zeros(1)
-        args = [mus, X, W, np.ascontiguousarray(TP.ravel()), mp, ev_flat, n_ev, ts]
-        buf, f_eval = f.buffer()
-        for i, a in enumerate(args):
-            buf.set_arg(i, memoryview(a))
-        for i, a in enumerate((mus, X, rec_buf, xmax_buf)):
-            buf.set_res(i, memoryview(a))
-        records, unit_F, unit_k, xmax = [], [], [], 0.0
-        for c in range(n_chunks):
-            lo, hi = bounds[c], bounds[c + 1]
-            k = hi - lo
-            ev[0, :k] = ev_n[lo:hi] - c * M
-            ev[1, :k] = ev_g[lo:hi]
-            ev[2:, :k] = ev_w[lo:hi].T
-            n_ev[0] = k
-            f_eval()
-            records.append(rec_buf.reshape(-1, len(kernel.RECORD)).copy())
-            xmax = max(xmax, float(xmax_buf[0]))
-            if per_unit:
-                Xs = X.reshape(len(kernel.STATE_ROWS), n_cap)
-                unit_k.append(Xs[kernel.STATE_ROWS.index("k"), slot])
-                unit_F.append(Xs[kernel.STATE_ROWS.index("F"), slot])
-            if exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX:
-                break  # polynomial phi_1 out of its range: redo with libm's exp
-        if not (exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX):
-            break
+        records, unit_F, unit_k, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,
+                                                    (ev_n, ev_g, ev_w), bounds, slot if per_unit else None)
+        if xmax <= scheme.TAYLOR_X_MAX or exp_mode == "exact":
+            break  # else the polynomial phi_1 left its range: redo with libm's exp
     rec = np.concatenate(records)[: n_steps // rec_every]
     wall = time.perf_counter() - t_wall
     if not np.all(np.isfinite(rec)):
@@ -222,6 +196,46 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
                     n_units=muscle.n_units, n_spikes=int(spikes.times.size),
                     build_s=t_built - t_wall, wall_s=wall, kernel=shape.__dict__)
     return res
+
+
+def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W: np.ndarray,
+                TP: np.ndarray, mp: np.ndarray, ts: np.ndarray, events, bounds: np.ndarray,
+                slot: np.ndarray | None):
+    """Call the chunk Function once per chunk of ``shape.m_steps`` steps.
+
+    Zero-copy calls (CasADi's buffer API on numpy arrays; the state is updated in place). Returns
+    the recorded rows of every chunk, the unit forces and stiffnesses after each chunk when
+    ``slot`` is given, and the largest r*dt met (stops early once it leaves the Taylor range).
+    """
+    ev_n, ev_g, ev_w = events
+    M = shape.m_steps
+    X = X0.ravel().copy()
+    ev = np.zeros((8, shape.e_cap))
+    n_ev = np.zeros(1)
+    rec_buf, xmax_buf = np.zeros(len(kernel.RECORD) * shape.n_rec), np.zeros(1)
+    buf, f_eval = f.buffer()
+    for i, a in enumerate([mus, X, W, np.ascontiguousarray(TP.ravel()), mp, ev.reshape(-1), n_ev, ts]):
+        buf.set_arg(i, memoryview(a))
+    for i, a in enumerate((mus, X, rec_buf, xmax_buf)):
+        buf.set_res(i, memoryview(a))
+    records, unit_F, unit_k, xmax = [], [], [], 0.0
+    Xs = X.reshape(len(kernel.STATE_ROWS), -1)
+    for c in range(bounds.size - 1):
+        lo, hi = bounds[c], bounds[c + 1]
+        k = hi - lo
+        ev[0, :k] = ev_n[lo:hi] - c * M
+        ev[1, :k] = ev_g[lo:hi]
+        ev[2:, :k] = ev_w[lo:hi].T
+        n_ev[0] = k
+        f_eval()
+        records.append(rec_buf.reshape(-1, len(kernel.RECORD)).copy())
+        xmax = max(xmax, float(xmax_buf[0]))
+        if slot is not None:
+            unit_k.append(Xs[kernel.STATE_ROWS.index("k"), slot])
+            unit_F.append(Xs[kernel.STATE_ROWS.index("F"), slot])
+        if shape.exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX:
+            break
+    return records, unit_F, unit_k, xmax
 
 
 def _result_from_records(rec: np.ndarray, groups: Groups, muscle: Muscle, params: Parameters,
