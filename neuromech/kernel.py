@@ -279,7 +279,8 @@ def get_kernel(shape: KernelShape) -> ca.Function:
             return _loaded[shape]
         name = "nm_chunk"
         src = generate_source(shape, name)
-        key = hashlib.sha256((src + " ".join(CFLAGS) + ca.__version__).encode()).hexdigest()[:20]
+        # -march=native: the library is only valid on this kind of CPU, so the CPU is in the key
+        key = hashlib.sha256((src + " ".join(CFLAGS) + ca.__version__ + _cpu_id()).encode()).hexdigest()[:20]
         so = cache_dir() / f"nm_{key}.so"
         if not so.exists():
             with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
@@ -297,6 +298,18 @@ def get_kernel(shape: KernelShape) -> ca.Function:
         f = ca.external(name, str(so))
         _loaded[shape] = f
         return f
+
+
+def _cpu_id() -> str:
+    """Model and instruction-set flags of this CPU (what -march=native compiles for)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            lines = [ln for ln in f if ln.startswith(("model name", "flags"))][:2]
+        return platform.machine() + "".join(lines)
+    except OSError:
+        return platform.machine() + platform.processor()
 
 
 def round_up(n: int, to: int) -> int:

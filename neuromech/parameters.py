@@ -93,16 +93,16 @@ def _schema() -> dict[str, Field]:
         "anatomy.n_units": Field(int, 1, 100000, doc="number of motor units N"),
         "anatomy.innervation_ratio_range": Field(float, 1.0, 1e6, doc="largest/smallest fibres per unit"),
         "anatomy.mean_innervation_ratio": Field(float, 1.0, 1e7, doc="mean fibres per unit"),
-        "mechanics.F_max_N": _pos("maximal muscle force"),
-        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness"),
-        "mechanics.k_s1_N_per_m": _pos("tendon stiffness"),
-        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity"),
-        "mechanics.mass_kg": _pos("muscle mass"),
-        "mechanics.L_c0_m": _pos("optimal muscle length"),
-        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0"),
-        "mechanics.a": _nonneg("velocity contribution (eq 23)"),
-        "mechanics.b": _pos("force-length scale (eq 25)"),
-        "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)"),
+        "mechanics.F_max_N": _pos("maximal muscle force", hi=1e6),
+        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e9),
+        "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e9),
+        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e6),
+        "mechanics.mass_kg": _pos("muscle mass", hi=1e3),
+        "mechanics.L_c0_m": _pos("optimal muscle length", hi=10.0),
+        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0", hi=10.0),
+        "mechanics.a": _nonneg("velocity contribution (eq 23)", hi=1e3),
+        "mechanics.b": _pos("force-length scale (eq 25)", hi=1e3),
+        "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)", hi=1e3),
         "voluntary.a": _pos("slope of the threshold function (eq 1)"),
         "voluntary.RR_percent": Field(float, 0.0, 100.0, lo_open=True, doc="recruitment range, % MVC"),
         "voluntary.Fr_min_Hz": _pos("minimal firing rate"),
@@ -122,15 +122,15 @@ def _schema() -> dict[str, Field]:
     }
     for t in TYPES:
         s[f"anatomy.type_fractions.{t}"] = Field(float, 0.0, 1.0, doc=f"fraction of {t} units")
-        s[f"calcium.{t}.U_r_umol_per_L"] = _nonneg(f"{t} rest calcium")
-        s[f"calcium.{t}.U_c_umol_per_L"] = _pos(f"{t} contraction threshold")
-        s[f"calcium.{t}.R"] = _pos(f"{t} calcium amplitude")
+        s[f"calcium.{t}.U_r_umol_per_L"] = _nonneg(f"{t} rest calcium", hi=1e4)
+        s[f"calcium.{t}.U_c_umol_per_L"] = _pos(f"{t} contraction threshold", hi=1e4)
+        s[f"calcium.{t}.R"] = _pos(f"{t} calcium amplitude", hi=1e4)
         s[f"calcium.{t}.tau_1_s"] = _pos(f"{t} calcium rise", hi=1.0)
         s[f"calcium.{t}.tau_2_s"] = _pos(f"{t} calcium descent", hi=10.0)
         s[f"twitch.{t}.T_lead_s"] = _nonneg(f"{t} twitch lead", hi=1.0)
         s[f"twitch.{t}.T_c_s"] = _pos(f"{t} contraction time", hi=1.0)
         s[f"twitch.{t}.T_hr_s"] = _pos(f"{t} half-relaxation time", hi=5.0)
-        s[f"twitch.{t}.F_max_N"] = _pos(f"{t} twitch peak")
+        s[f"twitch.{t}.F_max_N"] = _pos(f"{t} twitch peak", hi=1e4)
     return s
 
 

@@ -187,7 +187,8 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     rec = np.concatenate(records)[: n_steps // rec_every]
     wall = time.perf_counter() - t_wall
     if not np.all(np.isfinite(rec)):
-        raise FloatingPointError("simulation produced non-finite values; reduce simulation.dt_s")
+        raise FloatingPointError("the simulation produced non-finite values (check the parameter "
+                                 "magnitudes, or reduce simulation.dt_s)")
     res = _result_from_records(rec, groups, muscle, params, dt * rec_every)
     if per_unit:
         res.per_unit = _per_unit(np.array(unit_F).T, np.array(unit_k).T, groups, muscle)
