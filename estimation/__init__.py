@@ -1,0 +1,40 @@
+"""estimation: inverse problems on the neuromech muscle model (issue 5). Imports neuromech, never
+the reverse. Forces in N or % MVC, drives in % MVC, rates in Hz, times in s.
+
+    import neuromech as nm, estimation as est
+    p = nm.load_preset("tibialis")
+
+    # neural drive E(t) and every unit's rate from a force record (CSV time_s,force_N or .mat)
+    rec = est.load_force("TA_35_D.mat").to_mvc_percent(plateau_percent=35)  # arbitrary units -> % MVC
+    d = est.estimate_drive(rec, p, knot_spacing_s=0.05)   # weight=est.DEFAULT_WEIGHT, n_bins=16
+    d.drive_percent, d.drive_lo_percent, d.drive_hi_percent, d.rates_Hz, d.force_fitted, d.nrmse
+    d.to_csv("drive.csv"); d.rates_to_csv("rates.csv"); d.plot("drive.png"); d.drive()  # -> nm.Drive
+    w = est.choose_weight(rec, p, method="lcurve")        # or "discrepancy"; w.weight, w.plot(...)
+
+    # partial observation: decomposed units are given, the drive to the others is estimated
+    known = est.place_known_units(rec.spikes, d.time_s, d.drive_percent, p)   # pool positions
+    d2 = est.estimate_drive(rec, p, known=known)
+
+    # parameters from a force record (N) with a known input (Stimulation or the pool's SpikeTrains)
+    stim = nm.Stimulation.from_trains([nm.Train(0.5 + 3.5 * j, 1.5, 20.0, intensity_mA=i) ...], p)
+    idn = est.identify(est.ForceRecording(t, f, "N"), p, stim, ["F_max", "c1", "c2", "c3"],
+                       bounds={"F_max": (100, 5000)}, multistart=2)
+    print(idn.summary()); idn.to_toml("identified.toml"); idn.to_csv("table.csv"); idn.plot("fit.png")
+    # identified.toml is a parameter file: preset_file = "identified.toml" in a neuromech config
+
+Command line (entry points of the ``neuromech`` CLI): ``neuromech estimate-drive FORCE --muscle
+CONFIG -o drive.csv`` and ``neuromech identify RECORDING --muscle CONFIG --params F_max,c1 -o
+identified.toml`` (:mod:`estimation.cli`). The surrogate and its measured gap to the spiking model:
+:mod:`estimation.surrogate` and ``docs/estimation.md``.
+"""
+from .drive import (DEFAULT_KNOT_S, DEFAULT_WEIGHT, DriveEstimate, DriveModel, KnownUnits,
+                    estimate_drive, place_known_units)
+from .identify import PARAMETERS, Identification, identify
+from .recording import ForceRecording, cumulative_discharge_rate, load_force, lowpass
+from .weight import WeightChoice, choose_weight
+
+__all__ = [
+    "DEFAULT_KNOT_S", "DEFAULT_WEIGHT", "DriveEstimate", "DriveModel", "KnownUnits", "estimate_drive",
+    "place_known_units", "PARAMETERS", "Identification", "identify", "ForceRecording",
+    "cumulative_discharge_rate", "load_force", "lowpass", "WeightChoice", "choose_weight",
+]

@@ -1,0 +1,258 @@
+"""``neuromech estimate-drive`` and ``neuromech identify`` (entry points of the neuromech CLI).
+
+    neuromech estimate-drive FORCE --muscle CONFIG -o drive.csv [--knot-spacing 0.05]
+        [--weight 0.01 | lcurve | discrepancy] [--bins 16] [--unit N|mvc_percent|arbitrary]
+        [--mvc X | --plateau-percent P] [--window T0:T1] [--observe F_c|F_e] [--known]
+        [--rates rates.csv] [--plot fig.png]
+    neuromech identify RECORDING --muscle CONFIG --params F_max,c1,c2,c3 -o identified.toml
+        [--bounds F_max=100:5000,c1=0.5:2] [--start F_max=800] [--multistart N] [--seed S]
+        [--step 0.002] [--output-dt 0.01] [--csv table.csv] [--plot fig.png]
+
+FORCE / RECORDING: a CSV ``time_s,<force column>`` (time in s, strictly increasing, uniformly
+sampled; unit from the column name: ``*_N`` newtons, ``*_percent``/``*mvc*`` % MVC, else
+arbitrary; ``--unit`` overrides) or a decomposed HD-sEMG ``.mat`` (DEMUSE layout: ``fsamp``,
+``MUPulses``, ``ref_signal``; the force is ``ref_signal``, in arbitrary units unless ``--unit``).
+``estimate-drive`` needs newtons or % MVC: an arbitrary-unit force is converted with ``--mvc`` (the
+MVC in the record's unit) or ``--plateau-percent`` (the task's nominal plateau level, e.g. 35 for
+TA_35). ``--known`` (a ``.mat`` FORCE only): the decomposed units are placed in the pool by the
+drive at their first discharge and only the drive to the other units is estimated.
+``identify`` needs the force in N.
+
+CONFIG (``--muscle``): a neuromech simulation config (``preset = ...`` or ``preset_file = ...``
+plus optional ``[parameters]`` overrides; for ``identify`` its ``[input]`` is the known input:
+stimulation trains or pulses, a voluntary drive (its spike trains, seeded), or spike trains), a
+parameter file in the preset layout (e.g. a previous ``identified.toml``), or a bundled preset
+name (``neuromech presets``). With a ``.mat`` RECORDING, ``identify`` takes the known input from
+the file's discharges (pool units 1..nMU by first discharge, as ``neuromech simulate`` does).
+
+Output: ``drive.csv`` (columns of :attr:`estimation.DriveEstimate.COLUMNS`, forces in the unit
+estimated in, a ``#`` header line), ``identified.toml`` (a parameter file for
+``preset_file = "identified.toml"``, the estimates and intervals in ``#`` comments). All written
+atomically; bad input is a one-line error (exit 2) before any solve, a failed solve exits 1 with
+IPOPT's status.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from neuromech.errors import InputError
+
+PROG = "neuromech"
+
+
+def _load_muscle(spec: str):
+    """(Parameters, SimulationConfig or None) from a config, a parameter file or a preset name."""
+    import neuromech as nm
+    from neuromech.parameters import list_presets, load_parameter_file
+
+    p = Path(spec)
+    if not p.exists():
+        if spec in list_presets():
+            return nm.load_preset(spec), None
+        raise InputError("--muscle", f"{spec}: no such file or preset",
+                         "a config .toml, a parameter file, or one of " + ", ".join(list_presets()))
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover
+        import tomli as tomllib
+    try:
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise InputError("--muscle", f"{p}: malformed TOML ({e})") from None
+    if "preset" in raw or "preset_file" in raw:
+        if "input" in raw:
+            from neuromech.config import load_config
+
+            cfg = load_config(p)
+            return cfg.params, cfg
+        from neuromech.config import _parameters
+
+        params, _ = _parameters(raw, p.resolve().parent, {})
+        return params, None
+    return load_parameter_file(p), None
+
+
+def _check_out(path: str, option: str) -> Path:
+    from neuromech.cli import _check_output
+
+    return _check_output(path, option)
+
+
+def _parse_window(text: str | None):
+    if text is None:
+        return None, None
+    try:
+        a, b = text.split(":")
+        return (float(a) if a.strip() else None), (float(b) if b.strip() else None)
+    except ValueError:
+        raise InputError("--window", f"{text!r}", "T0:T1 in s (either may be empty)") from None
+
+
+def _parse_assignments(text: str | None, option: str, pair: bool = False) -> dict:
+    out = {}
+    if not text:
+        return out
+    for item in text.split(","):
+        if "=" not in item:
+            raise InputError(option, f"{item!r} is not NAME=VALUE", "NAME=LO:HI,..." if pair else "NAME=VALUE,...")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = tuple(float(x) for x in v.split(":")) if pair else float(v)
+        except ValueError:
+            raise InputError(option, f"{item!r}: not a number", "NAME=LO:HI,..." if pair else "NAME=VALUE,...") from None
+        if pair and len(out[k.strip()]) != 2:
+            raise InputError(option, f"{item!r}", "NAME=LO:HI")
+    return out
+
+
+# ----------------------------------------------------------------------------- estimate-drive
+
+def _cmd_drive(args) -> int:
+    import numpy as np
+
+    from . import drive as dr
+    from .recording import load_force
+
+    out = _check_out(args.output, "-o")
+    plot = _check_out(args.plot, "--plot") if args.plot else None
+    rates = _check_out(args.rates, "--rates") if args.rates else None
+    params, _ = _load_muscle(args.muscle)
+    rec = load_force(args.force, unit=args.unit)
+    t0, t1 = _parse_window(args.window)
+    if t0 is not None or t1 is not None:
+        rec = rec.window(t0, t1)
+    if rec.unit == "arbitrary":
+        if args.mvc is None and args.plateau_percent is None:
+            raise InputError("FORCE", f"{args.force}: force in arbitrary units",
+                             "give --mvc X or --plateau-percent P (or --unit N|mvc_percent)")
+        rec = rec.to_mvc_percent(mvc=args.mvc, plateau_percent=args.plateau_percent)
+    elif args.mvc is not None or args.plateau_percent is not None:
+        raise InputError("--mvc", f"the force is already in {rec.unit}", "only with an arbitrary-unit force")
+    if args.known and rec.spikes is None:
+        raise InputError("--known", "FORCE has no decomposed discharges", "a decomposed .mat FORCE")
+    kw = dict(knot_spacing_s=args.knot_spacing, n_bins=args.bins, observe=args.observe)
+    weight = args.weight
+    if weight in ("lcurve", "discrepancy"):
+        from .weight import choose_weight
+
+        ch = choose_weight(rec, params, method=weight, **kw)
+        weight = ch.weight
+        print(f"{PROG}: {ch.method} weight {weight:.3g}" + (f" ({ch.note})" if ch.note else ""), file=sys.stderr)
+    else:
+        try:
+            weight = float(weight)
+        except ValueError:
+            raise InputError("--weight", f"{weight!r}", "a number >= 0, lcurve or discrepancy") from None
+    est = dr.estimate_drive(rec, params, weight=weight, **kw)
+    if args.known:
+        known = dr.place_known_units(rec.spikes, est.time_s, est.drive_percent, params)
+        est = dr.estimate_drive(rec, params, weight=weight, known=known, **kw)
+    est.to_csv(out)
+    if rates:
+        est.rates_to_csv(rates)
+    if plot:
+        est.plot(plot, title=Path(args.force).name)
+    print(f"{PROG}: drive from {Path(args.force).name}: {est.time_s.size} knots, peak {np.max(est.drive_percent):.1f} "
+          f"% MVC, fit NRMSE {100 * est.nrmse:.2f} %, wall {est.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+    return 0
+
+
+def register_drive(subparsers) -> None:
+    s = subparsers.add_parser("estimate-drive", help="estimate the neural drive from a force record",
+                              description="Estimate the excitatory drive E(t) (% MVC) and every unit's firing "
+                                          "rate from FORCE for the muscle of CONFIG; write drive.csv.")
+    s.add_argument("force", metavar="FORCE", help="force record: CSV time_s,<force> or decomposed .mat")
+    s.add_argument("--muscle", required=True, metavar="CONFIG", help="config, parameter file or preset name")
+    s.add_argument("-o", "--output", required=True, metavar="drive.csv")
+    s.add_argument("--knot-spacing", type=float, default=0.05, metavar="S", help="knot spacing of E(t), s")
+    s.add_argument("--weight", default="0.01", metavar="W", help="smoothness weight, or lcurve / discrepancy")
+    s.add_argument("--bins", type=int, default=16, metavar="N", help="unit bins of the surrogate")
+    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
+    s.add_argument("--mvc", type=float, help="MVC in the record's unit (arbitrary-unit force)")
+    s.add_argument("--plateau-percent", type=float, help="nominal plateau level, %% MVC (arbitrary-unit force)")
+    s.add_argument("--window", metavar="T0:T1", help="use only this time window, s")
+    s.add_argument("--observe", choices=("F_c", "F_e"), default="F_c", help="muscle or tendon force")
+    s.add_argument("--known", action="store_true", help="decomposed units of a .mat FORCE as known inputs")
+    s.add_argument("--rates", metavar="rates.csv", help="also write every unit's rate")
+    s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
+    s.set_defaults(func=_cmd_drive)
+
+
+# ----------------------------------------------------------------------------- identify
+
+def _known_input(cfg, rec, params, muscle):
+    """The known input for identify: from the .mat record, or the config's [input]."""
+    import neuromech as nm
+    from neuromech.spikes import SpikeTrains
+
+    if rec.spikes is not None:
+        order = sorted(range(rec.spikes.n_units),
+                       key=lambda j: rec.spikes.unit(j)[0] if rec.spikes.unit(j).size else float("inf"))
+        if rec.spikes.n_units > muscle.n_units:
+            raise InputError("RECORDING", f"{rec.spikes.n_units} decomposed units, more than the muscle's "
+                             f"{muscle.n_units}", f"anatomy.n_units >= {rec.spikes.n_units}")
+        return SpikeTrains.from_lists([rec.spikes.unit(j) for j in order], n_units=muscle.n_units)
+    if cfg is None:
+        raise InputError("--muscle", "no [input] section: the known input of a CSV record is the config's input",
+                         "a simulation config with [input] (stimulation, voluntary or spike_trains)")
+    inp = cfg.input
+    if inp["kind"] == "stimulation":
+        if "trains" in inp:
+            return nm.Stimulation.from_trains(inp["trains"], params)
+        from neuromech.config import _stimulation_from_csv
+
+        return _stimulation_from_csv(inp["pulses_csv"], params)
+    return cfg.build()[1]
+
+
+def _cmd_identify(args) -> int:
+    import neuromech as nm
+
+    from .identify import identify, resolve_names
+    from .recording import load_force
+
+    out = _check_out(args.output, "-o")
+    csv = _check_out(args.csv, "--csv") if args.csv else None
+    plot = _check_out(args.plot, "--plot") if args.plot else None
+    names = resolve_names(args.params)
+    params, cfg = _load_muscle(args.muscle)
+    rec = load_force(args.recording, unit=args.unit)
+    if rec.unit != "N":
+        raise InputError("RECORDING", f"{args.recording}: force in {rec.unit} units" if rec.unit == "arbitrary"
+                         else f"{args.recording}: force in {rec.unit}",
+                         "newtons (a CSV column named *_N, or --unit N)")
+    muscle = nm.Muscle.from_parameters(params)
+    inp = _known_input(cfg, rec, params, muscle)
+    bounds = _parse_assignments(args.bounds, "--bounds", pair=True)
+    start = _parse_assignments(args.start, "--start")
+    idn = identify(rec, params, inp, [s for s, _ in names], muscle=muscle, bounds=bounds or None,
+                   start=start or None, multistart=args.multistart, seed=args.seed, step_s=args.step,
+                   output_dt_s=args.output_dt)
+    idn.to_toml(out)
+    if csv:
+        idn.to_csv(csv)
+    if plot:
+        idn.plot(plot, title=Path(args.recording).name)
+    print(idn.summary(), file=sys.stderr)
+    print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+    return 0
+
+
+def register_identify(subparsers) -> None:
+    s = subparsers.add_parser("identify", help="identify muscle parameters from a force record",
+                              description="Identify parameters from RECORDING (force in N) with a known input.")
+    s.add_argument("recording", metavar="RECORDING", help="CSV time_s,force_N or decomposed .mat")
+    s.add_argument("--muscle", required=True, metavar="CONFIG", help="config (with [input]), parameter file or preset")
+    s.add_argument("--params", required=True, metavar="F_max,c1,...", help="parameters to identify")
+    s.add_argument("-o", "--output", required=True, metavar="identified.toml")
+    s.add_argument("--bounds", metavar="NAME=LO:HI,...")
+    s.add_argument("--start", metavar="NAME=VALUE,...")
+    s.add_argument("--multistart", type=int, default=0, metavar="N", help="extra seeded starts")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--step", type=float, default=2e-3, metavar="S", help="integration step, s")
+    s.add_argument("--output-dt", type=float, default=1e-2, metavar="S", help="spacing of the fitted samples, s")
+    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
+    s.add_argument("--csv", metavar="table.csv", help="also write the estimates as CSV")
+    s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
+    s.set_defaults(func=_cmd_identify)

@@ -1,0 +1,709 @@
+"""Neural drive E(t) and every unit's firing rate from an isometric force recording.
+
+The problem (:func:`estimate_drive`)::
+
+    min_E   mean_j ((y_j - yhat_j(E)) / range(y))^2  +  weight * mean_k (tau^2 E''(t_k) / 100 %)^2
+    s.t.    0 <= E(t_k) <= 100 % MVC,  yhat from a forward run of the surrogate from rest,
+
+* E(t) is piecewise linear through knots ``t_k = t0 + k * knot_spacing_s`` (default 50 ms); the
+  surrogate starts at rest at t0, so a record (or a window ``t0_s..t1_s``) must start at rest;
+* ``yhat`` is the surrogate's muscle force F_c (or the tendon force F_e, ``observe="F_e"``) at the
+  knots (:mod:`estimation.surrogate`: expected calcium and activation of every unit from its eq-2
+  rate, units binned in size order, the model's mechanics);
+* y is the recording low-passed (zero phase, default cut-off ``0.25 / knot_spacing_s``, 5 Hz at
+  50 ms) and sampled at the knots, in N or in % MVC (then ``yhat = 100 F / F_MVC``, F_MVC the
+  model's force at E = 100 %: see :mod:`estimation.recording` for the force-scale choice);
+* the smoothness term penalises the second difference of E (``tau`` = :data:`REG_TIME_S`), so
+  ramps and plateaus cost nothing; its default weight :data:`DEFAULT_WEIGHT` was chosen on
+  simulated contractions (``docs/estimation.md``); :func:`choose_weight` applies the L-curve or the
+  discrepancy principle to a given record.
+
+Solved by IPOPT (CasADi) over the knots only (the states eliminated: a forward run of the
+surrogate from rest), with the Gauss-Newton Hessian ``J^T J`` of the reduced problem, J = d force /
+d knots propagated knot interval by knot interval through the intervals' symbolic Jacobians
+(:mod:`estimation._nlp`), damped by 1e-3 of its mean diagonal (Levenberg-Marquardt: it bounds the
+steps along knots the data do not see, e.g. a drive at rest below the first threshold; the
+objective and so the optimum are unchanged), the knots resting at 0 starting as active bounds.
+(A multiple-shooting form with the states as variables was tried first: with a constraint-free
+Gauss-Newton Hessian it cycles when the residual is not small, as on real records.)
+The uncertainty band is the Gauss-Newton (Laplace) posterior ``cov(E) = s^2 (J^T J + mu D^T D)^-1``
+(D the regulariser, s^2 the residual variance; :func:`posterior_sd`); ``band = E +- 1.96 sd``,
+clipped to [0, 100]; knots at rest (no unit recruited: the force is flat there, the linearisation
+says nothing) get the band [0, lowest threshold + 1 % MVC].
+
+Partial observation (``known=``): units whose spike trains are known are not estimated; their
+exact calcium (:func:`estimation.surrogate.calcium_step_averages`) drives their own eq 23 under the
+muscle's strain, and their force is added to the surrogate's. The coupling through the strain is
+resolved by a fixed-point iteration (solve for E, recompute the known units' force under the new
+strain, repeat; at most ``max_outer`` solves, stops when the known force changes by < 0.1 %).
+"""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+import neuromech as nm
+from neuromech.errors import InputError
+from neuromech.parameters import Parameters
+from neuromech.recruitment import firing_rates, peak_rates, thresholds
+from neuromech.result import atomic_savefig, atomic_write_text
+from neuromech.spikes import SpikeTrains
+
+from . import _nlp
+from . import surrogate as sg
+from .recording import ForceRecording, lowpass
+
+#: Knot spacing of E(t), s.
+DEFAULT_KNOT_S = 0.05
+#: Units per muscle are lumped into this many bins (size order); ``n_bins >= N``: one per unit.
+DEFAULT_BINS = 16
+#: Default smoothness weight (dimensionless, see the module docstring).
+DEFAULT_WEIGHT = 1e-2
+#: Time scale of the smoothness term, s: the penalty is on (REG_TIME_S^2 E'' / 100 %)^2.
+REG_TIME_S = 0.1
+#: Largest integration step of the surrogate, s, and largest omega dt (the scheme's Verlet strain
+#: steps are stable for omega dt < 2, omega^2 = (k_s1 + 2 k_max) / m). At omega dt = 1.8 the force
+#: differs from a 0.5 ms run by < 1e-5 of its range (smooth drives do not excite the fast mode).
+MAX_STEP_S = 5e-3
+STABILITY = 1.8
+OBSERVABLES = ("F_c", "F_e")
+#: The surrogate's gap to the spiking model as a fraction of the force range (measured: ~1 % NRMSE
+#: on ramp contractions, docs/estimation.md): added to the noise of the uncertainty band.
+MODEL_ERROR = 0.01
+#: Knots of the initial guess below this drive (% MVC) start at 0.
+INIT_REST_PERCENT = 2.0
+#: Levenberg-Marquardt damping of the Gauss-Newton Hessian (fraction of its mean diagonal).
+DAMPING = 1e-3
+_OBS_INDEX = {"F_c": 4, "F_e": 2}
+
+
+@dataclass(frozen=True)
+class KnownUnits:
+    """Pool units (0-based ``pool_index``, shape (m,)) whose spike trains are given (``spikes``,
+    m trains in the same order, times in s on the force record's clock)."""
+
+    pool_index: np.ndarray
+    spikes: SpikeTrains
+
+    def __post_init__(self):
+        idx = np.asarray(self.pool_index, dtype=np.int64).ravel()
+        object.__setattr__(self, "pool_index", idx)
+        if self.spikes.n_units != idx.size:
+            raise InputError("known.spikes", f"{self.spikes.n_units} trains for {idx.size} pool units",
+                             "one train per known unit")
+        if np.unique(idx).size != idx.size:
+            raise InputError("known.pool_index", "a pool unit is given twice", "distinct units")
+
+
+def place_known_units(spikes: SpikeTrains, drive_time_s, drive_percent, params: Parameters,
+                      muscle: nm.Muscle | None = None) -> KnownUnits:
+    """Pool positions of decomposed units from their recruitment: unit j's threshold is the drive
+    at its first discharge, E(t_first,j); it takes the free pool unit whose RTE (eq 1) is nearest,
+    the units being placed in order of threshold (ties: the next free unit). Silent units are
+    dropped."""
+    muscle = muscle or nm.Muscle.from_parameters(params)
+    v = params["voluntary"]
+    rte = thresholds(muscle.n_units, v["a"], v["RR_percent"])
+    firing = [j for j in range(spikes.n_units) if spikes.unit(j).size]
+    thr = np.array([np.interp(spikes.unit(j)[0], drive_time_s, drive_percent) for j in firing])
+    order = np.argsort(thr, kind="stable")
+    free = np.ones(muscle.n_units, bool)
+    pool = np.empty(len(firing), dtype=np.int64)
+    for j in order:
+        cand = np.flatnonzero(free)
+        i = cand[np.argmin(np.abs(rte[cand] - thr[j]))]
+        free[i] = False
+        pool[j] = i
+    return KnownUnits(pool, SpikeTrains.from_lists([spikes.unit(j) for j in firing]))
+
+
+# ----------------------------------------------------------------------------- the model
+
+class DriveModel:
+    """The surrogate of one muscle on one time grid: bins, unit terms, interval functions.
+
+    ``known_units``: pool indices excluded from the bins (their force comes from outside).
+    """
+
+    def __init__(self, params: Parameters, muscle: nm.Muscle | None = None, n_bins: int = DEFAULT_BINS,
+                 known_units=(), sharpness: float = sg.SHARPNESS):
+        self.params = params
+        self.muscle = muscle = muscle or nm.Muscle.from_parameters(params)
+        v = params["voluntary"]
+        N = muscle.n_units
+        self.rte = thresholds(N, v["a"], v["RR_percent"])
+        self.pfr = peak_rates(self.rte, v["PFR_1_Hz"], v["PFRD_Hz"])
+        self.Fr_min = v["Fr_min_Hz"]
+        known = np.zeros(N, bool)
+        known[np.asarray(known_units, dtype=np.int64)] = True
+        self.known_units = np.flatnonzero(known)
+        self.units = np.flatnonzero(~known)
+        if self.units.size == 0:
+            raise InputError("known", "every unit of the muscle is known: nothing to estimate",
+                             f"fewer than {N} known units")
+        if not (isinstance(n_bins, (int, np.integer)) and n_bins >= 1):
+            raise InputError("n_bins", f"{n_bins!r}", "an integer >= 1")
+        self.bins = np.array_split(self.units, min(int(n_bins), self.units.size))
+        self.n = len(self.bins)
+        self.share = muscle.share
+        self.bin_share = np.array([self.share[b].sum() for b in self.bins])
+        self.table = sg.rate_table(params)
+        self.sw = sg.switches(muscle.F_max_N, sharpness)
+        self.n_x = 5 + 2 * self.n
+        self._terms = None
+        self._mvc = None
+        self._functions: dict = {}
+
+    # -- unit terms (eq 2 -> expected calcium, activation) ------------------------------
+    def unit_terms(self) -> ca.Function:
+        """E (% MVC) -> per bin: decay calcium ``u`` (1/s) and activation-weighted calcium ``au``."""
+        if self._terms is not None:
+            return self._terms
+        E = ca.SX.sym("E")
+        fr = firing_rates(E, self.rte[self.units], self.pfr[self.units], self.Fr_min, self.sw)
+        ti = self.muscle.type_index[self.units]
+        share = self.share[self.units]
+        pos = {u: j for j, u in enumerate(self.units)}
+        T = ca.SX.zeros(self.n)
+        Q = ca.SX.zeros(self.n)
+        for t in range(4):
+            sel = np.flatnonzero(ti == t)
+            if sel.size == 0:
+                continue
+            f_t = fr[sel.tolist()]
+            G = self.table.G(f_t, t)
+            ub = self.table.ubar(f_t, t)
+            M = np.zeros((self.n, sel.size))
+            for b, members in enumerate(self.bins):
+                cols = [np.searchsorted(sel, pos[u]) for u in members if ti[pos[u]] == t]
+                M[b, cols] = share[sel[cols]]
+            Md = ca.DM(M)
+            T += ca.mtimes(Md, G)
+            Q += ca.mtimes(Md, G * ub)
+        U_r = np.array([self.table.U_r[self.muscle.type_index[b]] @ self.share[b] for b in self.bins]) / self.bin_share
+        eps = 1e-4
+        u = (Q + eps * U_r * self.bin_share) / (T + eps * self.bin_share)
+        au = Q / self.bin_share
+        self._terms = ca.Function("unit_terms", [E], [u, au], ["E"], ["u", "au"])
+        return self._terms
+
+    def targets(self, E_percent: np.ndarray) -> np.ndarray:
+        """Steady force fraction sum_i share_i G_i(E) of the estimated units (numpy), shape of E."""
+        E = np.asarray(E_percent, float)
+        fr = firing_rates(E.ravel(), self.rte[self.units], self.pfr[self.units], self.Fr_min)
+        ti = self.muscle.type_index[self.units]
+        out = np.zeros(E.size)
+        for t in range(4):
+            sel = ti == t
+            out += self.share[self.units][sel] @ self.table.G(fr[sel], t)
+        return out.reshape(E.shape)
+
+    # -- integration ----------------------------------------------------------------
+    def substeps(self, knot_spacing_s: float, fine_multiple: bool = False) -> int:
+        """Steps per knot interval: the fewest giving a step <= MAX_STEP_S and omega dt <=
+        STABILITY (the scheme's Stormer-Verlet strain steps, omega^2 = (k_s1 + 2 k_max) / m);
+        with ``fine_multiple`` (known units, whose calcium is averaged from a 0.1 ms grid) the
+        step must also be a whole number of 0.1 ms."""
+        m = self.params["mechanics"]
+        omega = np.sqrt((m["k_s1_N_per_m"] + 2.0 * self.muscle.k_max_N_per_m) / m["mass_kg"])
+        h_max = min(MAX_STEP_S, STABILITY / omega)
+        n0 = max(1, int(np.ceil(knot_spacing_s / h_max - 1e-9)))
+        if not fine_multiple:
+            return n0
+        M = int(round(knot_spacing_s / sg.FINE_DT_S))
+        if M < 1 or abs(M * sg.FINE_DT_S - knot_spacing_s) > 1e-9:
+            raise InputError("knot_spacing_s", f"{knot_spacing_s:g} s is not a whole number of 0.1 ms",
+                             "a multiple of 0.0001 s (with known units)")
+        for n_sub in range(n0, M + 1):
+            if M % n_sub == 0:
+                return n_sub
+        return M
+
+    def interval_function(self, n_sub: int, h: float, trace: bool = False) -> ca.Function:
+        """(x0, E0, E1, F_ext (n_sub)) -> x1 over one knot interval of ``n_sub`` steps of ``h``.
+
+        Unit terms are evaluated at the two knots and interpolated linearly at each step's middle.
+        ``trace=True`` also returns every step's ``mid`` (4 x n_sub) and state (n_x x n_sub).
+        """
+        key = ("interval", n_sub, round(h, 12), trace)
+        if key not in self._functions:
+            self._functions[key] = self._interval_function(n_sub, h, trace)
+        return self._functions[key]
+
+    def _interval_function(self, n_sub: int, h: float, trace: bool) -> ca.Function:
+        n = self.n
+        step = sg.step_function(n, self.sw)
+        mp = sg.muscle_parameter_vector(self.params, self.muscle, h)
+        kmax = self.muscle.k_max_N_per_m * self.bin_share
+        Fmax = self.muscle.F_max_N * self.bin_share
+        x0 = ca.SX.sym("x0", self.n_x)
+        e0, e1 = ca.SX.sym("E0"), ca.SX.sym("E1")
+        fext = ca.SX.sym("F_ext", n_sub)
+        terms = self.unit_terms()
+        ua, aua = terms(e0)
+        ub, aub = terms(e1)
+        x = x0
+        mids, xs = [], []
+        for m in range(n_sub):
+            th = (m + 0.5) / n_sub
+            u = (1 - th) * ua + th * ub
+            au = (1 - th) * aua + th * aub
+            mus1, k1, F1, mid = step(x[:5], x[5:5 + n], x[5 + n:], u, au, kmax, Fmax, fext[m], mp)
+            x = ca.vertcat(mus1, k1, F1)
+            mids.append(mid)
+            xs.append(x)
+        if trace:
+            return ca.Function("interval_trace", [x0, e0, e1, fext], [x, ca.horzcat(*mids), ca.horzcat(*xs)])
+        return ca.Function("interval", [x0, e0, e1, fext], [x], ["x0", "E0", "E1", "F_ext"], ["x1"])
+
+    def interval_jacobian(self, n_sub: int, h: float) -> ca.Function:
+        """(x0, E0, E1, F_ext) -> (d x1 / d x0 (n_x x n_x), d x1 / d (E0, E1) (n_x x 2)).
+
+        Built as the product of the steps' sparse Jacobians (SX), which takes ~1.6 times fewer
+        operations than differentiating the whole interval at once."""
+        key = ("jacobian", n_sub, round(h, 12))
+        if key in self._functions:
+            return self._functions[key]
+        n = self.n
+        step = sg.step_function(n, self.sw)
+        mp = sg.muscle_parameter_vector(self.params, self.muscle, h)
+        kmax = self.muscle.k_max_N_per_m * self.bin_share
+        Fmax = self.muscle.F_max_N * self.bin_share
+        xs, us, aus, fs = ca.SX.sym("x", self.n_x), ca.SX.sym("u", n), ca.SX.sym("au", n), ca.SX.sym("fe")
+        o = step(xs[:5], xs[5:5 + n], xs[5 + n:], us, aus, kmax, Fmax, fs, mp)
+        x1 = ca.vertcat(o[0], o[1], o[2])
+        sj = ca.Function("step_jac", [xs, us, aus, fs],
+                         [x1, ca.jacobian(x1, xs), ca.jacobian(x1, ca.vertcat(us, aus))])
+        x0, e0, e1 = ca.SX.sym("x0", self.n_x), ca.SX.sym("E0"), ca.SX.sym("E1")
+        fext = ca.SX.sym("F_ext", n_sub)
+        terms = self.unit_terms()
+        ua, aua = terms(e0)
+        ub, aub = terms(e1)
+        dPa = ca.jacobian(ca.vertcat(ua, aua), e0)
+        dPb = ca.jacobian(ca.vertcat(ub, aub), e1)
+        x, A, B = x0, ca.SX.eye(self.n_x), ca.SX.zeros(self.n_x, 2)
+        for m in range(n_sub):
+            th = (m + 0.5) / n_sub
+            x, Jx, Ju = sj(x, (1 - th) * ua + th * ub, (1 - th) * aua + th * aub, fext[m])
+            A = ca.mtimes(Jx, A)
+            B = ca.mtimes(Jx, B) + ca.horzcat(ca.mtimes(Ju, (1 - th) * dPa), ca.mtimes(Ju, th * dPb))
+        f = ca.Function("interval_jac", [x0, e0, e1, fext], [A, B], ["x0", "E0", "E1", "F_ext"],
+                        ["dx1_dx0", "dx1_dE"])
+        self._functions[key] = f
+        return f
+
+    def simulate(self, E_knots: np.ndarray, knot_spacing_s: float, F_ext: np.ndarray | None = None,
+                 n_sub: int | None = None):
+        """Numeric run from rest: states at the knots (K+1, n_x), and every step's mid (4, K n_sub)
+        and state (n_x, K n_sub)."""
+        E = np.asarray(E_knots, float)
+        K = E.size - 1
+        n_sub = self.substeps(knot_spacing_s) if n_sub is None else int(n_sub)
+        h = knot_spacing_s / n_sub
+        f = self.interval_function(n_sub, h, trace=True)
+        fe = np.zeros((n_sub, K)) if F_ext is None else np.asarray(F_ext, float).reshape(K, n_sub).T
+        sim = f.mapaccum("sim", K)
+        x_end, mids, xs = sim(sg.rest_state(self.params, self.n), E[:-1][None, :], E[1:][None, :], fe)
+        X = np.vstack([sg.rest_state(self.params, self.n)[None, :], np.asarray(x_end).T])
+        return X, np.asarray(mids), np.asarray(xs)
+
+    def mvc_force(self) -> float:
+        """The surrogate's muscle force F_c after 3 s at E = 100 % (N): its MVC."""
+        if self._mvc is None:
+            E = np.full(61, 100.0)
+            X, _, _ = self.simulate(E, 0.05)
+            self._mvc = float(X[-1, 4])
+        return self._mvc
+
+
+def known_unit_force(params: Parameters, muscle: nm.Muscle, known: KnownUnits, t0_s: float, h: float,
+                     n_steps: int, mids: np.ndarray, sw) -> np.ndarray:
+    """Summed force (N) of the known units at the end of every step, their exact calcium driving
+    eq 23 under the strain ``mids`` (4, n_steps) of the full model."""
+    m = known.pool_index.size
+    trains = [np.clip(known.spikes.unit(j) - t0_s, 0.0, None)[known.spikes.unit(j) >= t0_s] for j in range(m)]
+    ub, au = sg.calcium_step_averages(trains, muscle.type_index[known.pool_index], params, h, n_steps)
+    f = sg.known_force_function(m, sw)
+    mp = sg.muscle_parameter_vector(params, muscle, h)
+    share = muscle.share[known.pool_index]
+    kf = ca.MX.sym("kF", 2 * m)
+    d = ca.MX.sym("d", 2 * m)
+    mid = ca.MX.sym("mid", 4)
+    o = f(kf, d, mid, muscle.k_max_N_per_m * share, muscle.F_max_N * share, mp)
+    acc = ca.Function("acc", [kf, d, mid], o).mapaccum("known", n_steps)
+    _, Fsum = acc(np.zeros(2 * m), np.vstack([ub, au]), mids)
+    return np.asarray(Fsum).ravel()
+
+
+# ----------------------------------------------------------------------------- result
+
+@dataclass
+class DriveEstimate:
+    """The estimated drive and what follows from it.
+
+    Arrays on the knot grid (K+1,): ``time_s``, ``drive_percent`` (E), ``drive_sd_percent``
+    (Gauss-Newton posterior sd), ``drive_lo_percent`` / ``drive_hi_percent`` (95 % band, clipped
+    to [0, 100]; at rest, where no unit is recruited, [0, lowest threshold + 1 %]; NaN without
+    ``uncertainty``), ``force_observed`` (the low-passed record at the knots) and ``force_fitted``, in
+    ``force_unit``; ``rates_Hz`` (N, K+1): every unit's eq-2 rate under E (known units: NaN).
+    ``nrmse``: eq 29 of the fit (reference: the observed force). ``info``: solver details.
+    """
+
+    time_s: np.ndarray
+    drive_percent: np.ndarray
+    drive_sd_percent: np.ndarray
+    drive_lo_percent: np.ndarray
+    drive_hi_percent: np.ndarray
+    force_observed: np.ndarray
+    force_fitted: np.ndarray
+    force_unit: str
+    rates_Hz: np.ndarray
+    nrmse: float
+    weight: float
+    known_units: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))
+    info: dict = field(default_factory=dict)
+
+    COLUMNS = ("time_s", "drive_percent", "drive_lo_percent", "drive_hi_percent", "drive_sd_percent",
+               "force_observed", "force_fitted")
+
+    def drive(self) -> nm.Drive:
+        """E(t) as a :class:`neuromech.Drive` (to simulate the exact model with it); time from 0."""
+        return nm.Drive(self.time_s - self.time_s[0], np.clip(self.drive_percent, 0.0, 100.0))
+
+    def to_csv(self, path) -> None:
+        """Knot-grid columns :attr:`COLUMNS` (forces in :attr:`force_unit`), atomically."""
+        arr = np.column_stack([getattr(self, c) for c in self.COLUMNS])
+        body = "\n".join(",".join("%.8g" % v for v in row) for row in arr)
+        head = f"# drive estimate; force unit {self.force_unit}; NRMSE {100 * self.nrmse:.3f} %; weight {self.weight:g}\n"
+        atomic_write_text(path, head + ",".join(self.COLUMNS) + "\n" + body + "\n")
+
+    def rates_to_csv(self, path) -> None:
+        """Every unit's firing rate (Hz) at the knots: columns time_s, unit_1 .. unit_N."""
+        N = self.rates_Hz.shape[0]
+        arr = np.column_stack([self.time_s, self.rates_Hz.T])
+        body = "\n".join(",".join("%.6g" % v for v in row) for row in arr)
+        atomic_write_text(path, "time_s," + ",".join(f"unit_{i + 1}" for i in range(N)) + "\n" + body + "\n")
+
+    def plot(self, path=None, title: str | None = None):
+        """Force (observed, fitted), drive with its band, and a raster of rates."""
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+        t = self.time_s
+        ax[0].plot(t, self.force_observed, "k", lw=1.0, label="observed (low-passed)")
+        ax[0].plot(t, self.force_fitted, "C3", lw=1.0, label=f"fitted (NRMSE {100 * self.nrmse:.2f} %)")
+        ax[0].set_ylabel(f"force ({self.force_unit})")
+        ax[0].legend(fontsize=8)
+        ax[1].fill_between(t, self.drive_lo_percent, self.drive_hi_percent, color="C0", alpha=0.3, label="95 % band")
+        ax[1].plot(t, self.drive_percent, "C0", lw=1.2, label="E(t)")
+        ax[1].set_ylabel("drive (% MVC)")
+        ax[1].legend(fontsize=8)
+        r = np.where(np.isfinite(self.rates_Hz), self.rates_Hz, np.nan)
+        im = ax[2].imshow(r, aspect="auto", origin="lower", extent=[t[0], t[-1], 0.5, r.shape[0] + 0.5],
+                          cmap="viridis", interpolation="nearest")
+        ax[2].set_ylabel("unit (size order)")
+        ax[2].set_xlabel("time (s)")
+        fig.colorbar(im, ax=ax[2], label="rate (Hz)")
+        if title:
+            ax[0].set_title(title)
+        fig.tight_layout()
+        if path is not None:
+            atomic_savefig(fig, path, dpi=110)
+            plt.close(fig)
+        return fig
+
+
+# ----------------------------------------------------------------------------- estimation
+
+def _check_positive(name: str, value, allowed: str = "> 0") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not np.isfinite(value) or value <= 0:
+        raise InputError(name, f"{value!r}", allowed)
+    return float(value)
+
+
+def _grid(force: ForceRecording, knot_spacing_s: float, t0_s, t1_s):
+    t0 = force.t0_s if t0_s is None else float(t0_s)
+    t1 = force.t1_s if t1_s is None else float(t1_s)
+    if t0 < force.t0_s - 1e-9 or t1 > force.t1_s + 1e-9 or not t1 > t0:
+        raise InputError("window", f"[{t0:g}, {t1:g}] s", f"t0 < t1 inside [{force.t0_s:g}, {force.t1_s:g}] s")
+    K = int(np.floor((t1 - t0) / knot_spacing_s + 1e-9))
+    if K < 3:
+        raise InputError("knot_spacing_s", f"{knot_spacing_s:g} s gives {K} knot intervals on [{t0:g}, {t1:g}] s",
+                         f"<= {(t1 - t0) / 3:g} s")
+    return t0, t0 + knot_spacing_s * np.arange(K + 1)
+
+
+def _check_known(known: KnownUnits | None, muscle: nm.Muscle, t_end: float) -> None:
+    if known is None:
+        return
+    if known.pool_index.size and (known.pool_index.min() < 0 or known.pool_index.max() >= muscle.n_units):
+        raise InputError("known.pool_index", "unit outside the muscle", f"0..{muscle.n_units - 1}")
+    last = known.spikes.last_time()
+    if last > t_end + 1e-9:
+        j = int(np.argmax([known.spikes.unit(i).max() if known.spikes.unit(i).size else -np.inf
+                           for i in range(known.spikes.n_units)]))
+        raise InputError("known.spikes", f"unit {j + 1} fires at {last:.6g} s, after the force record ends "
+                         f"({t_end:.6g} s)", "spike trains within the force record")
+
+
+def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Muscle | None = None,
+                   knot_spacing_s: float = DEFAULT_KNOT_S, weight: float = DEFAULT_WEIGHT,
+                   n_bins: int = DEFAULT_BINS, cutoff_Hz: float | None = None, observe: str = "F_c",
+                   known: KnownUnits | None = None, force_scale: str = "fixed", t0_s: float | None = None,
+                   t1_s: float | None = None, max_outer: int = 4, uncertainty: bool = True,
+                   ipopt: dict | None = None, threads: int | None = None,
+                   damping: float = DAMPING, model_error: float = MODEL_ERROR) -> DriveEstimate:
+    """Estimate E(t) (% MVC) from ``force`` for the muscle of ``params`` (module docstring).
+
+    ``force``: a :class:`ForceRecording` in ``"N"`` or ``"mvc_percent"``. ``model_error``: the
+    surrogate's error (fraction of the force range) included in the band (:func:`posterior_sd`). ``force_scale``:
+    ``"fixed"`` (compare as is) or ``"fit"`` (one free positive factor on the model force, reported
+    in ``info["force_scale"]``; weakly identifiable, see docs). ``known``: partial observation.
+    Raises InputError on bad input (before any solve) and SolverError if IPOPT fails.
+    """
+    t_wall = time.perf_counter()
+    if not isinstance(force, ForceRecording):
+        raise InputError("force", f"expected a ForceRecording, got {type(force).__name__}",
+                         "estimation.ForceRecording / load_force(path)")
+    if force.unit == "arbitrary":
+        raise InputError("force.unit", "arbitrary units", "N or mvc_percent: convert with "
+                         "ForceRecording.to_mvc_percent(mvc=... | plateau_percent=...)")
+    if observe not in OBSERVABLES:
+        raise InputError("observe", f"unknown force {observe!r}", ", ".join(OBSERVABLES))
+    if force_scale not in ("fixed", "fit"):
+        raise InputError("force_scale", f"{force_scale!r}", "fixed, fit")
+    knot = _check_positive("knot_spacing_s", knot_spacing_s)
+    weight = float(weight)
+    if not (np.isfinite(weight) and weight >= 0):
+        raise InputError("weight", f"{weight!r}", ">= 0")
+    fs = force.fsamp_Hz
+    if fs * knot < 2.0 - 1e-9:
+        raise InputError("knot_spacing_s", f"{knot:g} s with the force sampled at {fs:.6g} Hz: fewer than "
+                         "2 samples per knot interval", f">= {2.0 / fs:.6g} s, or a faster-sampled force")
+    cutoff = 0.25 / knot if cutoff_Hz is None else _check_positive("cutoff_Hz", cutoff_Hz)
+    muscle = muscle or nm.Muscle.from_parameters(params)
+    t0, tk = _grid(force, knot, t0_s, t1_s)
+    _check_known(known, muscle, force.t1_s)
+    K = tk.size - 1
+
+    model = DriveModel(params, muscle, n_bins, () if known is None else known.pool_index)
+    n_sub = model.substeps(knot, fine_multiple=known is not None and known.pool_index.size > 0)
+    h = knot / n_sub
+    y_all = force.filtered(cutoff)
+    y = np.interp(tk, force.time_s, y_all)
+    y_obs = y[1:]
+    span = float(y_obs.max() - y_obs.min())
+    if span <= 0:
+        raise InputError("force", "constant over the window", "a varying force")
+    # the MVC is the whole pool's (known units included): the model without known units gives it
+    full = model if model.known_units.size == 0 else DriveModel(params, muscle, n_bins)
+    mvc = full.mvc_force()
+    to_obs = 100.0 / mvc if force.unit == "mvc_percent" else 1.0
+
+    # -- the condensed least-squares problem over the knots -----------------------------------
+    x_rest = sg.rest_state(params, model.n)
+    nth = threads or min(2, os.cpu_count() or 1)
+    runner = _Runner(model, n_sub, h, K, x_rest, nth)
+    oi = _OBS_INDEX[observe]
+    fit_scale = force_scale == "fit"
+    norm = span * np.sqrt(K)
+    c_reg = np.sqrt(weight / (K - 1)) * REG_TIME_S ** 2 / (knot ** 2 * 100.0)
+    Dm = _second_difference(K + 1)
+    fext = np.zeros((n_sub, K))
+
+    def split(z):
+        return z[:K + 1], (z[K + 1] if fit_scale else 1.0)
+
+    def residual(z):
+        E, sc = split(z)
+        X = runner.states(E, fext)
+        return np.concatenate([(y_obs - to_obs * sc * X[1:, oi]) / norm, c_reg * (Dm @ E)])
+
+    def residual_jacobian(z):
+        E, sc = split(z)
+        X = runner.states(E, fext)
+        Jx = runner.sensitivity(X, E, fext, oi)                    # d x_oi / d E at knots 1..K
+        rd = (y_obs - to_obs * sc * X[1:, oi]) / norm
+        Jd = -to_obs * sc * Jx / norm
+        if fit_scale:
+            Jd = np.hstack([Jd, (-to_obs * X[1:, oi] / norm)[:, None]])
+            Jr = np.hstack([c_reg * Dm, np.zeros((K - 1, 1))])
+        else:
+            Jr = c_reg * Dm
+        return np.concatenate([rd, c_reg * (Dm @ E)]), np.vstack([Jd, Jr])
+
+    n_var = K + 1 + (1 if fit_scale else 0)
+    solver = _nlp.callback_least_squares_solver("drive", n_var, 2 * K - 1, residual, residual_jacobian,
+                                                options={**_nlp.WARM, **_nlp.STOP, **(ipopt or {})},
+                                                damping=damping)
+    lbz = np.concatenate([np.zeros(K + 1), [1e-3] if fit_scale else []])
+    ubz = np.concatenate([np.full(K + 1, 100.0), [1e3] if fit_scale else []])
+
+    # -- initial guess: static inversion of the steady force ----------------------------------
+    E_grid = np.linspace(0.0, 100.0, 401)
+    tgt = model.targets(E_grid)
+    c = mvc / max(full.targets(E_grid)[-1], 1e-12)  # F_ss(E) ~ c * target (f_l at the MVC strain)
+    lead = np.interp(tk + 0.1, tk, y)  # the force lags E by ~1/ubar ~ 0.1 s
+    E0 = np.interp(lead / to_obs / c, tgt, E_grid)
+    E0 = np.clip(lowpass(E0, 1.0 / knot, min(2.0, 0.2 / knot), padtype="constant"), 0.0, 100.0)
+    E0[E0 < INIT_REST_PERCENT] = 0.0  # rest: start on the bound (active), not just above it
+    z = np.concatenate([E0, [1.0] if fit_scale else []])
+
+    known_info = {}
+    if known is not None and known.pool_index.size:
+        rest_mid = np.tile(np.asarray(sg.scheme.muscle_pre_function(model.sw)(
+            x_rest[:5], sg.muscle_parameter_vector(params, muscle, h))).reshape(4, 1), (1, K * n_sub))
+        fext[:] = known_unit_force(params, muscle, known, t0, h, K * n_sub, rest_mid, model.sw).reshape(K, n_sub).T
+
+    stats_all = []
+
+    def bounded_solve(z):
+        """One IPOPT solve in [0, 100] from ``z``, the knots resting at 0 starting as active bounds
+        (with the damped Hessian, IPOPT then takes nearly full steps)."""
+        sol, stats = _nlp.solve(solver, "drive estimation", x0=z, lbx=lbz, ubx=ubz,
+                                lam_x0=_bound_multipliers(residual_jacobian, z, lbz, ubz))
+        stats_all.append({k: stats.get(k) for k in ("return_status", "iter_count", "wall_s")})
+        return sol["x"]
+
+    for outer in range(max(1, int(max_outer))):
+        z = bounded_solve(z)
+        if known is None or not known.pool_index.size:
+            break
+        _, mids, _ = model.simulate(z[:K + 1], knot, fext.T.ravel(), n_sub=n_sub)
+        new = known_unit_force(params, muscle, known, t0, h, K * n_sub, mids, model.sw).reshape(K, n_sub).T
+        change = float(np.max(np.abs(new - fext)) / max(np.max(np.abs(new)), 1e-12))
+        known_info = {"outer_iterations": outer + 1, "known_force_change": change}
+        fext[:] = new
+        solver._keep[0].z = None  # the known force changed: forget the cached residual
+        if change < 1e-3:
+            break
+        if outer == int(max_outer) - 1:  # the last known force has not been fitted yet
+            z = bounded_solve(z)
+
+    E_hat, s_hat = split(z)
+    s_hat = float(s_hat)
+    Xh = runner.states(E_hat, fext)
+    fitted = to_obs * s_hat * Xh[:, oi]
+    fitted_obs = fitted[1:]
+    resid = y_obs - fitted_obs
+    nrmse = float(np.sqrt(np.mean(resid ** 2)) / span)
+
+    sd = np.full(K + 1, np.nan)
+    lo = hi = None
+    if uncertainty:
+        J = to_obs * s_hat * runner.sensitivity(Xh, E_hat, fext, oi)
+        rest = float(model.rte[model.units].min()) + 1.0  # lowest threshold + the smoothing width
+        sd = posterior_sd(J, resid, span, weight, knot, E_hat, model_error, rest)
+        lo, hi = np.clip(E_hat - 1.96 * sd, 0, 100), np.clip(E_hat + 1.96 * sd, 0, 100)
+        at_rest = E_hat <= rest  # no unit recruited: E is only known to lie below recruitment
+        lo[at_rest], hi[at_rest] = 0.0, np.maximum(E_hat[at_rest], rest)
+    else:
+        lo = hi = np.full(K + 1, np.nan)
+    rates = np.full((muscle.n_units, K + 1), np.nan)
+    rates[model.units] = firing_rates(E_hat, model.rte[model.units], model.pfr[model.units], model.Fr_min)
+    info = {
+        "solves": stats_all, "n_bins": model.n, "n_units": muscle.n_units, "knot_spacing_s": knot,
+        "substeps": n_sub, "step_s": h, "cutoff_Hz": cutoff, "observe": observe, "force_scale": s_hat,
+        "mvc_force_N": mvc,
+        "wall_s": time.perf_counter() - t_wall, **known_info,
+    }
+    return DriveEstimate(tk, E_hat, sd, lo, hi, y, fitted, force.unit, rates, nrmse, weight,
+                         np.empty(0, np.int64) if known is None else known.pool_index, info)
+
+
+def _bound_multipliers(rj, z, lb, ub, tol: float = 1e-3) -> np.ndarray:
+    """Initial bound multipliers for IPOPT's warm start (CasADi sign: lam_x = z_U - z_L): a
+    variable at a bound whose gradient pushes it outwards starts as an active bound, so that the
+    first steps are not cut by the fraction-to-the-boundary rule."""
+    r, J = rj(z)
+    g = _nlp.OBJ_SCALE * (J.T @ r)
+    lam = np.zeros_like(z)
+    at_lo = z <= lb + tol
+    at_hi = z >= ub - tol
+    lam[at_lo] = -np.maximum(g[at_lo], 0.0)
+    lam[at_hi] = np.maximum(-g[at_hi], 0.0)
+    return lam
+
+
+def _second_difference(n: int) -> np.ndarray:
+    D = np.zeros((n - 2, n))
+    i = np.arange(n - 2)
+    D[i, i], D[i, i + 1], D[i, i + 2] = 1.0, -2.0, 1.0
+    return D
+
+
+class _Runner:
+    """Numeric forward runs of a :class:`DriveModel` on K knot intervals, and the sensitivities of
+    the knot states to the knots (intervals' Jacobians chained), cached for the last E."""
+
+    def __init__(self, model: DriveModel, n_sub: int, h: float, K: int, x_rest: np.ndarray, threads: int):
+        self.model, self.K, self.x_rest = model, K, x_rest
+        self.sim = model.interval_function(n_sub, h).mapaccum("run", K)
+        jf = model.interval_jacobian(n_sub, h)
+        self.jmap = jf.map(K, "thread", threads) if threads > 1 else jf.map(K)
+        self._key = None
+
+    def states(self, E: np.ndarray, fext: np.ndarray) -> np.ndarray:
+        """States at the knots, (K+1, n_x), from rest."""
+        key = (E.tobytes(), fext.tobytes())
+        if key != self._key:
+            X = np.asarray(self.sim(self.x_rest, E[:-1][None, :], E[1:][None, :], fext))
+            self._X = np.vstack([self.x_rest[None, :], X.T])
+            self._key = key
+        return self._X
+
+    def sensitivity(self, X: np.ndarray, E: np.ndarray, fext: np.ndarray, row: int) -> np.ndarray:
+        """d x_j[row] / d E_k, j = 1..K, k = 0..K: (K, K+1)."""
+        K, n_x = self.K, self.model.n_x
+        A, B = self.jmap(X[:-1].T, E[:-1][None, :], E[1:][None, :], fext)
+        A = np.asarray(A).reshape(n_x, K, n_x).transpose(1, 0, 2)   # d x_j+1 / d x_j
+        B = np.asarray(B).reshape(n_x, K, 2).transpose(1, 0, 2)     # d x_j+1 / d (E_j, E_j+1)
+        Sx = np.zeros((n_x, K + 1))
+        J = np.zeros((K, K + 1))
+        for j in range(K):
+            Sx[:, :j + 1] = A[j] @ Sx[:, :j + 1]   # columns > j are still zero
+            Sx[:, j] += B[j][:, 0]
+            Sx[:, j + 1] += B[j][:, 1]
+            J[j] = Sx[row]
+        return J
+
+
+def posterior_sd(J: np.ndarray, resid: np.ndarray, span: float, weight: float, knot: float,
+                 E_hat: np.ndarray, model_error: float = 0.0, rest_percent: float = 0.0) -> np.ndarray:
+    """Posterior sd of the knots (Gauss-Newton / Laplace), % MVC, from J = d yhat / d E (K x (K+1)).
+
+    The objective times ``K span^2 / s^2`` is the negative log posterior of a Gaussian noise of
+    variance s^2 and a Gaussian smoothness prior, so
+    ``cov(E) = s^2 (J^T J + mu D^T D)^-1`` with ``mu = weight K span^2 c^2 / (K - 1)``,
+    ``c = REG_TIME_S^2 / (knot^2 100)``. s^2 is the mean squared residual plus
+    ``(model_error * span)^2``: the surrogate's own error, which the residual does not show (it is
+    fitted away by a biased drive). Knots at a bound (within 0.01 % MVC of 100) and knots at rest
+    (``E <= rest_percent``: no unit recruited, so the force is flat and the linearisation carries
+    no information; the prior alone would give a meaningless sd of tens of % MVC) are held (sd 0).
+    """
+    K = J.shape[0]
+    sig2 = float(np.mean(resid ** 2)) + (model_error * span) ** 2
+    c = REG_TIME_S ** 2 / (knot ** 2 * 100.0)
+    mu = weight * K * span ** 2 * c ** 2 / (K - 1)
+    Dm = np.zeros((K - 1, K + 1))
+    i = np.arange(K - 1)
+    Dm[i, i], Dm[i, i + 1], Dm[i, i + 2] = 1.0, -2.0, 1.0
+    H = J.T @ J + mu * Dm.T @ Dm
+    free = (E_hat > max(1e-2, rest_percent)) & (E_hat < 100.0 - 1e-2)
+    sd = np.zeros(K + 1)
+    if free.any():
+        Hf = H[np.ix_(free, free)]
+        try:
+            cov = sig2 * np.linalg.inv(Hf + 1e-12 * np.trace(Hf) / Hf.shape[0] * np.eye(Hf.shape[0]))
+            sd[free] = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+        except np.linalg.LinAlgError:
+            sd[free] = np.inf
+    return sd

@@ -1,0 +1,644 @@
+"""Subject-specific parameters from a force recording with a known input (FES or spike trains).
+
+The model fitted is the exact model lumped, not a surrogate: every group of units that shares a
+spike train obeys the same linear eq 23 given the strain, so
+
+* **FES** (:class:`neuromech.Stimulation`): one (k, F) pair per type. All recruited units of a
+  type see the same calcium (the exact eq 5 of the pulse train, averaged over each step), and the
+  type's share of the recruited fibres during the current train is
+  ``W_type(alpha) = sum_i share_i m_i(alpha) T_type,i`` with ``alpha`` = eq 3/4 of the train's
+  intensity (pulse width) under (c1, c2, c3), ``m_i`` the smooth recruitment membership
+  (:func:`neuromech.recruitment.recruitment_membership`, width: the largest unit's share) and
+  ``T_type,i`` the unit's type (smooth in the type fractions when they are identified). Exact
+  (up to that smoothing and the step) when consecutive trains of different intensity are
+  separated by a rest long enough for the calcium to return to rest, or intensities never
+  decrease: true of the 8-train protocol of the paper (section 3.3).
+* **Spike trains** (measured or simulated): the groups of ``neuromech.simulate.build_groups``,
+  each with its exact calcium; parameters of the recruitment (c1-c3) and the type fractions do
+  not act on such an input and are refused.
+
+The mechanics are the scheme's (:mod:`estimation.surrogate`, :func:`~estimation.surrogate.step_function`)
+at a step of 2 ms (default); ``tests/test_estimation.py`` checks the lumped model against
+``neuromech.simulate``.
+
+Least squares on the record sampled every ``output_dt_s`` (default 10 ms), residuals divided by
+the record's range (the objective is NRMSE^2 / 2), single shooting, IPOPT with a Gauss-Newton
+Hessian, parameters scaled by their start values; optional multi-start (deterministic, seeded).
+
+Uncertainty: ``cov = s^2 (J^T J)^-1`` with J = d Fhat / d theta at the estimate and
+s^2 = SSR / (n - p); standard errors, Student-t 95 % intervals, the correlation matrix. A pair with
+|corr| > :data:`CORR_FLAG` is flagged as strongly correlated; a pair with |corr| >
+:data:`CORR_UNIDENTIFIABLE`, and every parameter carried by an eigenvector of the scaled Fisher
+matrix ``C J^T J C`` (C = diag(theta)) whose eigenvalue is below :data:`EIG_FLAG` x the largest,
+are reported as not identifiable from this record.
+The intervals assume independent residuals; on real data (model error, correlated residuals)
+they are too narrow.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+import neuromech as nm
+from neuromech.config import dump_parameters
+from neuromech.errors import InputError
+from neuromech.mechanics import rest_strain
+from neuromech.parameters import SCHEMA, TYPES, Parameters
+from neuromech.recruitment import Stimulation, recruitment_fraction, recruitment_membership
+from neuromech.result import atomic_savefig, atomic_write_text
+from neuromech.scheme import MUSCLE_PARAMS
+from neuromech.spikes import SpikeTrains
+
+from . import _nlp
+from . import surrogate as sg
+from .recording import ForceRecording
+
+#: Short names of the identifiable parameters and their keys in a parameter set.
+PARAMETERS = {
+    "F_max": "mechanics.F_max_N",
+    "k_max": "mechanics.k_max_N_per_m",
+    "k_s1": "mechanics.k_s1_N_per_m",
+    "lambda": "mechanics.lambda_kg_per_s",
+    "mass": "mechanics.mass_kg",
+    "a": "mechanics.a",
+    "b": "mechanics.b",
+    "L_c0": "mechanics.L_c0_m",
+    "L_c_rest": "mechanics.L_c_rest_m",
+    "c1": "stimulation.c1",
+    "c2": "stimulation.c2",
+    "c3": "stimulation.c3",
+    **{f"frac_{t}": f"anatomy.type_fractions.{t}" for t in TYPES},
+}
+#: Parameters that only act through an FES input.
+FES_ONLY = ("c1", "c2", "c3") + tuple(f"frac_{t}" for t in TYPES)
+#: A pair more correlated than this is flagged; beyond CORR_UNIDENTIFIABLE (or in a direction of
+#: the scaled Fisher matrix weaker than EIG_FLAG x its largest) its parameters are unidentifiable.
+CORR_FLAG = 0.95
+CORR_UNIDENTIFIABLE = 0.999
+EIG_FLAG = 1e-8
+DEFAULT_STEP_S = 2e-3
+DEFAULT_OUTPUT_DT_S = 1e-2
+#: IPOPT stops once the objective no longer changes (1e-7 relative over 3 iterations) at a nearly
+#: optimal point: along an unidentifiable direction it would otherwise wander on a flat valley.
+STOP = {"ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5, "ipopt.acceptable_iter": 3,
+        "ipopt.acceptable_obj_change_tol": 1e-7}
+#: Width (in units) over which a unit passes from one type to the next when the type fractions are
+#: identified: wide enough for a smooth objective (at 0.3 units the single large units switching
+#: type made it a staircase: 10-90 IPOPT iterations), narrow against the pool.
+TYPE_WIDTH_UNITS = 3.0
+#: Steps per SX chunk of the forward model.
+CHUNK_STEPS = 100
+
+
+def resolve_names(names) -> list[tuple[str, str]]:
+    """``[(short name, dotted key)]`` for names given short (``F_max``) or dotted
+    (``mechanics.F_max_N``); unknown names are an InputError listing the valid ones."""
+    if isinstance(names, str):
+        names = [n for n in names.split(",")]
+    out = []
+    inverse = {v: k for k, v in PARAMETERS.items()}
+    for raw in names:
+        n = str(raw).strip()
+        if not n:
+            raise InputError("params", "empty parameter name", "comma-separated names, e.g. F_max,c1")
+        if n in PARAMETERS:
+            out.append((n, PARAMETERS[n]))
+        elif n in inverse:
+            out.append((inverse[n], n))
+        else:
+            hint = "(a model parameter, but not identifiable here) " if n in SCHEMA else ""
+            raise InputError("params", f"unknown parameter {n!r} {hint}".rstrip(), ", ".join(PARAMETERS))
+    seen = [s for s, _ in out]
+    dup = {s for s in seen if seen.count(s) > 1}
+    if dup:
+        raise InputError("params", f"{sorted(dup)[0]!r} given twice", "distinct names")
+    if not out:
+        raise InputError("params", "no parameter given", ", ".join(PARAMETERS))
+    return out
+
+
+def default_bounds(short: str, start: float) -> tuple[float, float]:
+    """Default search interval: [start/10, start*10] for positive parameters (c3: start +- 1),
+    fractions [0, 1], intersected with the parameter's schema range."""
+    key = PARAMETERS[short]
+    fld = SCHEMA[key]
+    if short.startswith("frac_"):
+        lo, hi = 0.0, 1.0
+    elif short == "c3":
+        lo, hi = start - 1.0, start + 1.0
+    elif start > 0:
+        lo, hi = start / 10.0, start * 10.0
+    else:
+        lo, hi = 0.0, 1.0
+    lo = max(lo, fld.lo if np.isfinite(fld.lo) else lo)
+    hi = min(hi, fld.hi if np.isfinite(fld.hi) else hi)
+    if fld.lo_open and lo <= fld.lo:
+        lo = fld.lo + 1e-9 * max(1.0, abs(start))
+    return float(lo), float(hi)
+
+
+# ----------------------------------------------------------------------------- the lumped model
+
+@dataclass
+class _Problem:
+    """Numeric data of one identification: per-step calcium averages and train selectors."""
+
+    kind: str                     # "fes" | "spikes"
+    n_steps: int
+    step_s: float
+    ub: np.ndarray                # (n_g, n_steps)
+    au: np.ndarray                # (n_g, n_steps)
+    select: np.ndarray            # (n_ch, n_steps) one-hot: which train's weights apply (FES)
+    channel_x: np.ndarray         # (n_ch,) intensity (mA) or pulse width (us) of each train (FES)
+    x_max: float
+    group_share: np.ndarray       # (n_g,) fibre share of each group (spike trains)
+    warnings: list = field(default_factory=list)
+
+
+def _fes_problem(stim: Stimulation, params: Parameters, step_s: float, n_steps: int) -> _Problem:
+    s = params["stimulation"]
+    if stim.intensity_mA is not None:
+        x, x_max = stim.intensity_mA, s["i_max_mA"]
+    else:
+        x, x_max = stim.pulse_width_us, s["pw_max_us"]
+    values, chan = np.unique(np.round(x, 12), return_inverse=True)
+    t = stim.time_s
+    # the lumping needs a unit that leaves the recruited set to be at rest: warn if the intensity
+    # decreases within 0.5 s of the previous pulse
+    d = np.diff(x)
+    close = np.diff(t) < 0.5
+    if np.any((d < 0) & close):
+        j = int(np.argmax((d < 0) & close)) + 1
+        warn = f"intensity decreases at t = {t[j]:.4g} s within 0.5 s of the previous pulse: lumping approximate"
+    else:
+        warn = None
+    cts = [0, 1, 2, 3]
+    ub, au = sg.calcium_step_averages([t] * 4, cts, params, step_s, n_steps)
+    # the train of the latest pulse arrived (with the calcium delay) before each step's end
+    t_end = (np.arange(n_steps) + 1) * step_s
+    last = np.searchsorted(t + params["calcium"]["tau_D_s"], t_end, side="right") - 1
+    sel = np.zeros((values.size, n_steps))
+    cols = np.arange(n_steps)
+    sel[chan[np.maximum(last, 0)], cols] = 1.0
+    prob = _Problem("fes", n_steps, step_s, ub, au, sel, values, float(x_max), np.empty(0))
+    if warn:
+        prob.warnings.append(warn)
+    return prob
+
+
+def _spike_problem(spikes: SpikeTrains, muscle: nm.Muscle, params: Parameters, step_s: float,
+                   n_steps: int) -> tuple[_Problem, np.ndarray]:
+    from neuromech.simulate import build_groups
+
+    g = build_groups(muscle, spikes, lump=True)
+    trains = [g.spikes.unit(i) for i in range(g.n)]
+    ub, au = sg.calcium_step_averages(trains, g.type_index, params, step_s, n_steps)
+    return _Problem("spikes", n_steps, step_s, ub, au, np.ones((1, n_steps)), np.empty(0), 1.0, g.weight), g.type_index
+
+
+class LumpedModel:
+    """The lumped model as a CasADi function of the identified parameters."""
+
+    def __init__(self, params: Parameters, muscle: nm.Muscle, problem: _Problem, names: list[tuple[str, str]],
+                 sw=None):
+        self.params, self.muscle, self.prob = params, muscle, problem
+        self.names = names
+        self.sw = sw or sg.switches(muscle.F_max_N)
+        self.n_g = problem.ub.shape[0]
+
+    def _symbolic_params(self, theta: ca.SX) -> dict:
+        """Dotted key -> value (SX for identified ones, float otherwise)."""
+        vals = {}
+        flat = self.params.flat()
+        for key in PARAMETERS.values():
+            vals[key] = flat.get(key)
+        for j, (_, key) in enumerate(self.names):
+            vals[key] = theta[j]
+        # type fractions: the identified ones free, the others rescaled to keep the sum 1
+        free = [f"anatomy.type_fractions.{t}" for t in TYPES if ("frac_" + t) in [s for s, _ in self.names]]
+        if free:
+            fixed = [f"anatomy.type_fractions.{t}" for t in TYPES if f"anatomy.type_fractions.{t}" not in free]
+            rest0 = sum(flat[k] for k in fixed)
+            rest = 1.0 - sum(vals[k] for k in free)
+            for k in fixed:
+                vals[k] = flat[k] * rest / rest0 if rest0 > 0 else rest / len(fixed)
+        return vals
+
+    def weights(self, vals: dict):
+        """(n_ch x n_g) fibre share of each group under each train (SX or numbers)."""
+        m = self.muscle
+        if self.prob.kind == "spikes":
+            return ca.DM(self.prob.group_share).T
+        N = m.n_units
+        fr_free = any(s.startswith("frac_") for s, _ in self.names)
+        if fr_free:
+            cum = 0
+            bounds = [0.0]
+            for t in TYPES:
+                cum = cum + vals[f"anatomy.type_fractions.{t}"]
+                bounds.append(cum * N)
+            centre = ca.DM(np.arange(N) + 0.5)
+            step = lambda b: 0.5 * (1 + ca.tanh((b - centre) / TYPE_WIDTH_UNITS))  # noqa: E731  below boundary b
+            T = [step(bounds[t + 1]) - step(bounds[t]) for t in range(4)]
+        else:
+            T = [ca.DM((m.type_index == t).astype(float)) for t in range(4)]
+        share = ca.DM(m.share)
+        width = float(m.share.max())
+        c1, c2, c3 = (vals["stimulation.c1"], vals["stimulation.c2"], vals["stimulation.c3"])
+        rows = []
+        for x in self.prob.channel_x:
+            alpha = recruitment_fraction(float(x), self.prob.x_max, c1, c2, c3, smooth_width=1e-3)   # eq 3-4
+            mem = recruitment_membership(alpha, m, width)
+            mem = mem if isinstance(mem, ca.SX) else ca.DM(np.asarray(mem, float).ravel())
+            rows.append(ca.horzcat(*[ca.dot(share * mem, T[t]) for t in range(4)]))
+        return ca.vertcat(*rows)
+
+    def mp_vector(self, vals: dict, dt: float):
+        d = {
+            "k_s1": vals["mechanics.k_s1_N_per_m"], "lam": vals["mechanics.lambda_kg_per_s"],
+            "m": vals["mechanics.mass_kg"], "L_c0": vals["mechanics.L_c0_m"],
+            "eps0": rest_strain(vals["mechanics.L_c_rest_m"], vals["mechanics.L_c0_m"]),
+            "a": vals["mechanics.a"], "b": vals["mechanics.b"],
+            "omega_thr": self.params["mechanics"]["omega_threshold_N"], "dt": dt,
+            "F_max": vals["mechanics.F_max_N"], "k_max": vals["mechanics.k_max_N_per_m"],
+        }
+        return ca.vertcat(*[d[k] for k in MUSCLE_PARAMS])
+
+    def simulator(self, out_every: int, chunk: int) -> "_Simulator":
+        return _Simulator(self, out_every, chunk)
+
+
+class _Simulator:
+    """Forward run of the lumped model, chunk by chunk, with forward sensitivities to theta.
+
+    ``chunk`` steps are one SX function (and its ``jtimes`` for the sensitivities), called from a
+    Python loop: no MX graph over the whole record is built or differentiated.
+    """
+
+    def __init__(self, model: LumpedModel, out_every: int, chunk: int):
+        prob = model.prob
+        p = len(model.names)
+        n_g, n_ch = model.n_g, prob.select.shape[0]
+        theta = ca.SX.sym("theta", p)
+        vals = model._symbolic_params(theta)
+        W = ca.SX(model.weights(vals))
+        mpv = ca.SX(model.mp_vector(vals, prob.step_s))
+        self.theta_fun = ca.Function("theta_terms", [theta], [W, mpv, ca.jacobian(ca.vec(W), theta),
+                                                              ca.jacobian(mpv, theta)])
+        step = sg.step_function(n_g, model.sw)
+        nd = 2 * n_g + n_ch
+        n_x = 5 + 2 * n_g
+        x0 = ca.SX.sym("x", n_x)
+        dat = ca.SX.sym("d", nd, chunk)
+        Wp = ca.SX.sym("W", n_ch, n_g)
+        mpp = ca.SX.sym("mp", len(MUSCLE_PARAMS))
+        ik, iF = MUSCLE_PARAMS.index("k_max"), MUSCLE_PARAMS.index("F_max")
+        x = x0
+        outs = []
+        for m in range(chunk):
+            d = dat[:, m]
+            share = ca.mtimes(d[2 * n_g:].T, Wp).T   # (n_g,) this step's shares
+            o = step(x[:5], x[5:5 + n_g], x[5 + n_g:], d[:n_g], d[n_g:2 * n_g], mpp[ik] * share, mpp[iF] * share,
+                     0.0, mpp)
+            x = ca.vertcat(o[0], o[1], o[2])
+            if (m + 1) % out_every == 0:
+                outs.append(ca.vertcat(x[4], x[2]))
+        Y = ca.horzcat(*outs)                       # (2, chunk / out_every): F_c, F_e
+        self.f = ca.Function("chunk", [x0, ca.vec(dat), Wp, mpp], [x, Y])
+        S = ca.SX.sym("S", n_x, p)
+        dW = ca.SX.sym("dW", n_ch * n_g, p)
+        dmp = ca.SX.sym("dmp", len(MUSCLE_PARAMS), p)
+        args = ca.vertcat(x0, ca.vec(Wp), mpp)
+        V = ca.vertcat(S, dW, dmp)
+        outv = ca.vertcat(x, ca.vec(Y))
+        dout = ca.jtimes(outv, args, V)
+        self.fs = ca.Function("chunk_sens", [x0, S, ca.vec(dat), Wp, dW, mpp, dmp],
+                              [x, dout[:n_x, :], Y, dout[n_x:, :]])
+        D = np.vstack([prob.ub, prob.au, prob.select])
+        n_chunks = prob.n_steps // chunk
+        self.D = [D[:, c * chunk:(c + 1) * chunk].ravel(order="F") for c in range(n_chunks)]
+        self.x_rest = sg.rest_state(model.params, n_g)
+        self.p, self.n_x, self.n_out = p, n_x, chunk // out_every
+
+    def outputs(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """(F_c, F_e) at the output samples (N)."""
+        W, mp, _, _ = self.theta_fun(theta)
+        x = self.x_rest
+        Ys = []
+        for d in self.D:
+            x, Y = self.f(x, d, W, mp)
+            Ys.append(np.asarray(Y))
+        Y = np.hstack(Ys)
+        return Y[0], Y[1]
+
+    def outputs_and_jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """(F_c, F_e) (2, T) and their derivatives (2, T, p)."""
+        W, mp, dW, dmp = self.theta_fun(theta)
+        x, S = self.x_rest, np.zeros((self.n_x, self.p))
+        Ys, dYs = [], []
+        for d in self.D:
+            x, S, Y, dY = self.fs(x, S, d, W, dW, mp, dmp)
+            Ys.append(np.asarray(Y))
+            dYs.append(np.asarray(dY).reshape(self.n_out, 2, self.p).transpose(1, 0, 2))  # vec(Y): [Fc, Fe] per sample
+        return np.hstack(Ys), np.concatenate(dYs, axis=1)
+
+
+# ----------------------------------------------------------------------------- result
+
+@dataclass
+class Identification:
+    """Estimates with their uncertainty. Dicts keyed by short name (``F_max``, ``c1``...)."""
+
+    names: list
+    keys: list
+    estimate: dict
+    start: dict
+    bounds: dict
+    se: dict
+    ci_low: dict
+    ci_high: dict
+    correlation: np.ndarray
+    flagged_pairs: list
+    unidentifiable: list
+    fisher_condition: float
+    nrmse: float
+    time_s: np.ndarray
+    force_observed: np.ndarray
+    force_fitted: np.ndarray
+    params: Parameters
+    starts: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+    def summary(self) -> str:
+        lines = [f"{'param':<10} {'estimate':>12} {'se':>10} {'95 % interval':>27} {'start':>12}"]
+        for n in self.names:
+            lines.append(f"{n:<10} {self.estimate[n]:>12.6g} {self.se[n]:>10.3g} "
+                         f"[{self.ci_low[n]:>11.6g}, {self.ci_high[n]:>11.6g}] {self.start[n]:>12.6g}")
+        lines.append(f"fit NRMSE (eq 29): {100 * self.nrmse:.3f} %; scaled Fisher condition {self.fisher_condition:.3g}")
+        for a, b, c in self.flagged_pairs:
+            lines.append(f"FLAG strongly correlated: |corr({a}, {b})| = {abs(c):.4f} > {CORR_FLAG}")
+        if self.unidentifiable:
+            lines.append("not identifiable from this record: " + ", ".join(self.unidentifiable))
+        return "\n".join(lines)
+
+    def to_toml(self, path) -> None:
+        """The identified muscle as a parameter file in the preset layout (usable as
+        ``preset_file`` by ``neuromech simulate``), with the estimates as comments; atomic."""
+        head = ["# identified by neuromech identify (estimation package)",
+                f"# fit NRMSE (eq 29) {100 * self.nrmse:.4f} %"]
+        for n, k in zip(self.names, self.keys):
+            head.append(f"# {k} = {self.estimate[n]:.8g} +- {self.se[n]:.3g} (95 %: "
+                        f"[{self.ci_low[n]:.6g}, {self.ci_high[n]:.6g}])")
+        for a, b, c in self.flagged_pairs:
+            head.append(f"# flagged: |corr({a}, {b})| = {abs(c):.3f}")
+        data = {k: v for k, v in self.params.items() if k != "description"}
+        body = dump_parameters({"description": f"identified from {self.info.get('source', 'a record')}", **data})
+        atomic_write_text(path, "\n".join(head) + "\n" + body)
+
+    def to_csv(self, path) -> None:
+        """One row per parameter: name, key, estimate, se, ci_low, ci_high, start, lower, upper."""
+        rows = ["name,key,estimate,se,ci_low,ci_high,start,lower,upper"]
+        for n, k in zip(self.names, self.keys):
+            lo, hi = self.bounds[n]
+            rows.append(",".join([n, k] + ["%.10g" % v for v in (self.estimate[n], self.se[n], self.ci_low[n],
+                                                                   self.ci_high[n], self.start[n], lo, hi)]))
+        atomic_write_text(path, "\n".join(rows) + "\n")
+
+    def plot(self, path=None, title: str | None = None):
+        import matplotlib
+
+        if path is not None:
+            matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        p = len(self.names)
+        fig, ax = plt.subplots(1, 2, figsize=(12, 4), gridspec_kw={"width_ratios": [3, 1]})
+        ax[0].plot(self.time_s, self.force_observed, "k", lw=0.8, label="observed")
+        ax[0].plot(self.time_s, self.force_fitted, "C3", lw=0.8, label=f"fitted (NRMSE {100 * self.nrmse:.2f} %)")
+        ax[0].set_xlabel("time (s)")
+        ax[0].set_ylabel("force (N)")
+        ax[0].legend(fontsize=8)
+        im = ax[1].imshow(self.correlation, vmin=-1, vmax=1, cmap="RdBu_r")
+        ax[1].set_xticks(range(p), self.names, rotation=45, fontsize=8)
+        ax[1].set_yticks(range(p), self.names, fontsize=8)
+        ax[1].set_title("correlation", fontsize=9)
+        fig.colorbar(im, ax=ax[1], fraction=0.046)
+        if title:
+            ax[0].set_title(title)
+        fig.tight_layout()
+        if path is not None:
+            atomic_savefig(fig, path, dpi=110)
+            plt.close(fig)
+        return fig
+
+
+# ----------------------------------------------------------------------------- identification
+
+def _check_input(inp, muscle: nm.Muscle, force: ForceRecording, params: Parameters):
+    if isinstance(inp, Stimulation):
+        inp.validate(params)
+        last = inp.end_s
+        what = "the last stimulation pulse"
+    elif isinstance(inp, SpikeTrains):
+        if inp.n_units != muscle.n_units:
+            raise InputError("input.spikes", f"{inp.n_units} trains for a muscle of {muscle.n_units} units",
+                             f"{muscle.n_units} trains")
+        last = inp.last_time()
+        what = "a spike"
+    else:
+        raise InputError("input", f"expected a Stimulation or SpikeTrains, got {type(inp).__name__}",
+                         "neuromech.Stimulation or neuromech.SpikeTrains")
+    if last > force.t1_s + 1e-9:
+        raise InputError("input", f"{what} at {last:.6g} s is after the force record ends ({force.t1_s:.6g} s)",
+                         "an input within the force record")
+
+
+def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,
+             bounds: dict | None = None, start: dict | None = None, multistart: int = 0, seed: int = 0,
+             step_s: float = DEFAULT_STEP_S, output_dt_s: float = DEFAULT_OUTPUT_DT_S, observe: str = "F_c",
+             ipopt: dict | None = None) -> Identification:
+    """Identify the parameters ``names`` (short names of :data:`PARAMETERS` or dotted keys) from
+    ``force`` (unit N, time from the input's clock origin) driven by ``inp`` (a
+    :class:`neuromech.Stimulation` or the pool's :class:`neuromech.SpikeTrains`).
+
+    ``start``: start values (default: ``params``); ``bounds``: ``{name: (lo, hi)}`` (default
+    :func:`default_bounds`); ``multistart``: extra starts drawn (seeded) inside the bounds, the
+    best fit is kept. Returns an :class:`Identification`; raises InputError before any solve on
+    bad input, SolverError when no start converges.
+    """
+    t_wall = time.perf_counter()
+    if not isinstance(force, ForceRecording):
+        raise InputError("force", f"expected a ForceRecording, got {type(force).__name__}", "estimation.load_force(path)")
+    if force.unit != "N":
+        raise InputError("force.unit", f"{force.unit}", "N (parameters such as F_max need newtons)")
+    if observe not in ("F_c", "F_e"):
+        raise InputError("observe", f"unknown force {observe!r}", "F_c, F_e")
+    resolved = resolve_names(names)
+    shorts = [s for s, _ in resolved]
+    muscle = muscle or nm.Muscle.from_parameters(params)
+    kind = "fes" if isinstance(inp, Stimulation) else "spikes"
+    _check_input(inp, muscle, force, params)
+    if kind == "spikes":
+        bad = [s for s in shorts if s in FES_ONLY]
+        if bad:
+            raise InputError("params", f"{bad[0]} does not act on a spike-train input",
+                             ", ".join(n for n in PARAMETERS if n not in FES_ONLY))
+    flat = params.flat()
+    start = dict(start or {})
+    for k in start:
+        if k not in shorts:
+            raise InputError(f"start.{k}", "not among the identified parameters", ", ".join(shorts))
+    x0, lo, hi = [], [], []
+    bnd = {}
+    for s, key in resolved:
+        v0 = float(start.get(s, flat[key]))
+        b = (bounds or {}).get(s)
+        if b is None:
+            b = default_bounds(s, v0)
+        try:
+            b = (float(b[0]), float(b[1]))
+        except (TypeError, ValueError, IndexError):
+            raise InputError(f"bounds.{s}", f"{b!r}", "(lower, upper)") from None
+        if not b[0] < b[1]:
+            raise InputError(f"bounds.{s}", f"[{b[0]:g}, {b[1]:g}] is empty", "lower < upper")
+        if not b[0] <= v0 <= b[1]:
+            raise InputError(f"bounds.{s}", f"[{b[0]:g}, {b[1]:g}] excludes the start value {v0:g}",
+                             "bounds containing the start value")
+        SCHEMA[key].check(key, v0)
+        x0.append(v0)
+        lo.append(b[0])
+        hi.append(b[1])
+        bnd[s] = b
+    for b in (bounds or {}):
+        if b not in shorts:
+            raise InputError(f"bounds.{b}", "not among the identified parameters", ", ".join(shorts))
+    if not (isinstance(multistart, (int, np.integer)) and multistart >= 0):
+        raise InputError("multistart", f"{multistart!r}", "an integer >= 0")
+    out_every = int(round(output_dt_s / step_s))
+    if out_every < 1 or abs(out_every * step_s - output_dt_s) > 1e-9:
+        raise InputError("output_dt_s", f"{output_dt_s:g} s is not a multiple of step_s = {step_s:g} s",
+                         "a whole multiple of step_s")
+    if force.fsamp_Hz * output_dt_s < 1.0 - 1e-9:
+        raise InputError("output_dt_s", f"{output_dt_s:g} s is finer than the record's sampling "
+                         f"({1 / force.fsamp_Hz:.6g} s)", f">= {1 / force.fsamp_Hz:.6g} s")
+
+    # -- data ---------------------------------------------------------------------------
+    duration = force.t1_s
+    n_rec = int(np.floor(duration / step_s + 1e-9))       # steps inside the record
+    chunk = out_every * max(1, int(round(CHUNK_STEPS / out_every)))
+    n_steps = -(-n_rec // chunk) * chunk                   # padded to whole chunks
+    if n_rec < out_every:
+        raise InputError("force", f"record of {duration:g} s", f">= {output_dt_s:g} s")
+    if kind == "fes":
+        prob = _fes_problem(inp, params, step_s, n_steps)
+    else:
+        prob, _ = _spike_problem(inp, muscle, params, step_s, n_steps)
+    t_obs = (np.arange(n_steps // out_every) + 1) * output_dt_s
+    keep = (t_obs >= force.t0_s) & (t_obs <= force.t1_s + 1e-9)
+    y = force.resample(t_obs[keep])
+    span = float(y.max() - y.min())
+    if span <= 0:
+        raise InputError("force", "constant over the record", "a varying force")
+
+    # -- NLP ----------------------------------------------------------------------------
+    model = LumpedModel(params, muscle, prob, resolved)
+    sim = model.simulator(out_every, chunk)
+    x_scale = np.maximum(np.abs(np.array(x0)), 1e-6)
+    row = 0 if observe == "F_c" else 1
+    sel = np.flatnonzero(keep)
+    n = int(keep.sum())
+    norm = span * np.sqrt(n)
+
+    def residual(zv):
+        Y = sim.outputs(np.asarray(zv).ravel() * x_scale)
+        return (y - Y[row][sel]) / norm
+
+    def residual_jacobian(zv):
+        Y, dY = sim.outputs_and_jacobian(np.asarray(zv).ravel() * x_scale)
+        return (y - Y[row][sel]) / norm, -dY[row][sel] * x_scale[None, :] / norm
+
+    solver = _nlp.callback_least_squares_solver("identify", len(resolved), n, residual, residual_jacobian,
+                                                 options={**STOP, **(ipopt or {})})
+    lbz, ubz = np.array(lo) / x_scale, np.array(hi) / x_scale
+    starts = [np.array(x0) / x_scale]
+    rng = np.random.default_rng(seed)
+    for _ in range(int(multistart)):
+        u = rng.random(len(resolved))
+        pos = (np.array(lo) > 0)
+        s_log = np.exp(np.log(np.where(pos, lo, 1.0)) + u * (np.log(np.where(pos, hi, 1.0)) - np.log(np.where(pos, lo, 1.0))))
+        s_lin = np.array(lo) + u * (np.array(hi) - np.array(lo))
+        starts.append(np.where(pos & (np.array(hi) / np.where(pos, lo, 1.0) > 10), s_log, s_lin) / x_scale)
+    results, errors = [], []
+    for zs in starts:
+        try:
+            sol, stats = _nlp.solve(solver, "identification", x0=zs, lbx=lbz, ubx=ubz)
+            results.append((float(sol["f"][0]), sol["x"], stats, zs))
+        except nm.SolverError as e:
+            errors.append(e)
+    if not results:
+        raise errors[-1]
+    results.sort(key=lambda r_: r_[0])
+    f_best, z_best, stats, _ = results[0]
+    theta = z_best * x_scale
+
+    # -- uncertainty ----------------------------------------------------------------------
+    rz, Jz = residual_jacobian(z_best)
+    fit = y - rz * norm                 # back to force units
+    J = -Jz * norm / x_scale[None, :]   # d Fhat / d theta
+    resid = y - fit
+    p = len(resolved)
+    dof = max(n - p, 1)
+    s2 = float(resid @ resid / dof)
+    JTJ = J.T @ J
+    try:
+        cov = s2 * np.linalg.inv(JTJ)
+    except np.linalg.LinAlgError:
+        cov = s2 * np.linalg.pinv(JTJ)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    from scipy.stats import t as student
+
+    q = float(student.ppf(0.975, dof))
+    d = np.where(se > 0, se, 1.0)
+    corr = cov / np.outer(d, d)
+    np.fill_diagonal(corr, 1.0)
+    C = np.diag(np.abs(theta) + 1e-300)
+    F_scaled = C @ JTJ @ C
+    ev, evec = np.linalg.eigh(F_scaled)
+    cond = float(ev[-1] / max(ev[0], 1e-300))
+    flagged = [(shorts[i], shorts[j], float(corr[i, j])) for i in range(p) for j in range(i + 1, p)
+               if abs(corr[i, j]) > CORR_FLAG]
+    weak = set()
+    for k in range(p):
+        if ev[k] < EIG_FLAG * ev[-1]:
+            weak |= {shorts[i] for i in np.flatnonzero(np.abs(evec[:, k]) > 0.3)}
+    for a, b, c in flagged:
+        if abs(c) > CORR_UNIDENTIFIABLE:
+            weak |= {a, b}
+    changes = {key: float(v) for (s, key), v in zip(resolved, theta) if not s.startswith("frac_")}
+    if any(s.startswith("frac_") for s in shorts):  # all four fractions at once, so that they sum to 1
+        vals = {key: float(v) for (_, key), v in zip(resolved, theta)}
+        f0 = {t: flat[f"anatomy.type_fractions.{t}"] for t in TYPES}
+        free = {t: vals[f"anatomy.type_fractions.{t}"] for t in TYPES if f"frac_{t}" in shorts}
+        rest0 = sum(v for t, v in f0.items() if t not in free)
+        rest = 1.0 - sum(free.values())
+        fr = {t: free.get(t, f0[t] * rest / rest0 if rest0 > 0 else rest / (4 - len(free))) for t in TYPES}
+        total = sum(fr.values())
+        changes.update({f"anatomy.type_fractions.{t}": v / total for t, v in fr.items()})
+    identified = params.override(changes)
+    est = {s: float(v) for s, v in zip(shorts, theta)}
+    info = {"iterations": stats.get("iter_count"), "status": stats.get("return_status"), "n_samples": n,
+            "dof": dof, "residual_sd": float(np.sqrt(s2)), "step_s": step_s, "output_dt_s": output_dt_s,
+            "kind": kind, "n_groups": model.n_g, "wall_s": time.perf_counter() - t_wall,
+            "warnings": prob.warnings, "failed_starts": len(errors), "source": force.source or "a record"}
+    return Identification(
+        shorts, [k for _, k in resolved], est, {s: float(v) for s, v in zip(shorts, x0)}, bnd,
+        {s: float(v) for s, v in zip(shorts, se)},
+        {s: float(v - q * e) for s, v, e in zip(shorts, theta, se)},
+        {s: float(v + q * e) for s, v, e in zip(shorts, theta, se)},
+        corr, flagged, sorted(weak, key=shorts.index), cond,
+        float(np.sqrt(np.mean(resid ** 2)) / span), t_obs[keep], y, fit, identified,
+        [{"start": (zs * x_scale).tolist(), "objective": f_, "estimate": (zz * x_scale).tolist()}
+         for f_, zz, _, zs in results], info)

@@ -1,0 +1,45 @@
+"""Identify F_max, c1, c2, c3 from a simulated FES protocol (paper section 3.3) and save the muscle.
+
+    python examples/estimate_identify_fes.py [out_dir]      # default ./out
+
+The "recording" is the exact model (3250-unit quadriceps, Table 5) under the 8-train protocol
+(1.5 s at 20 Hz, 2 s rest, 0.4 ... 3.15 mA) with 2 % noise. The identification starts 10-20 %
+away, reports estimates, standard errors, 95 % intervals and correlations, writes
+identified.toml (a parameter file: `preset_file = "identified.toml"`), identification.csv and
+identification.png, and simulates the identified muscle with `neuromech simulate`.
+"""
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import neuromech as nm
+from neuromech.cli import main as neuromech_cli
+
+import estimation as est
+
+out = Path(sys.argv[1] if len(sys.argv) > 1 else "out")
+out.mkdir(parents=True, exist_ok=True)
+
+p = nm.load_preset("quadriceps")
+m = nm.Muscle.from_parameters(p)
+ints = (0.4, 0.8, 1.2, 1.6, 2.0, 2.4, 2.8, 3.15)
+stim = nm.Stimulation.from_trains([nm.Train(0.5 + 3.5 * j, 1.5, 20.0, intensity_mA=i)
+                                   for j, i in enumerate(ints)], p)
+res = nm.simulate(m, stim.spike_trains(m, p), p, 27.5)
+rng = np.random.default_rng(1)
+rec = est.ForceRecording(res.time_s, res.force_N + 0.02 * res.force_N.max() * rng.standard_normal(res.force_N.size), "N")
+
+idn = est.identify(rec, p, stim, ["F_max", "c1", "c2", "c3"], muscle=m,
+                   start={"F_max": 800.0, "c1": 1.0, "c2": 7.0, "c3": 0.7}, multistart=1)
+print(idn.summary())
+print(f"wall {idn.info['wall_s']:.1f} s; truth F_max 1000, c1 1.15, c2 8.12, c3 0.75")
+idn.to_toml(out / "identified.toml")
+idn.to_csv(out / "identification.csv")
+idn.plot(out / "identification.png", title="8-train FES protocol")
+
+cfg = out / "identified_fes.toml"
+cfg.write_text('preset_file = "identified.toml"\n[input]\nkind = "stimulation"\ntrains = [\n'
+               + ",\n".join(f"  {{ onset_s = {0.5 + 3.5 * j}, duration_s = 1.5, frequency_Hz = 20.0, intensity_mA = {i} }}"
+                            for j, i in enumerate(ints)) + "\n]\n[simulation]\nduration_s = 27.5\n")
+neuromech_cli(["simulate", str(cfg), "-o", str(out / "identified_fes.csv")])
