@@ -19,6 +19,7 @@ from .anatomy import Muscle
 from .errors import InputError, SolverError
 from .parameters import TYPES, Parameters, list_presets, load_preset
 from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
+from .reconstruction import leave_one_out, predict_force, reconstruct_pool
 from .result import Result
 from .simulate import simulate
 from .spikes import SpikeTrains
@@ -26,7 +27,7 @@ from .spikes import SpikeTrains
 __all__ = [
     "Muscle", "InputError", "SolverError", "TYPES", "Parameters", "list_presets", "load_preset",
     "Drive", "Stimulation", "Train", "voluntary_spike_trains", "Result", "simulate", "SpikeTrains",
-    "simulate_twitch",
+    "simulate_twitch", "reconstruct_pool", "predict_force", "leave_one_out",
 ]
 __version__ = "0.1.0"
 

@@ -28,7 +28,10 @@ Input kinds (times in s, intensities in mA, pulse widths in us, drives in % MVC)
   ramp_down_s, onset_s, rest_after_s}`` or ``drive = {shape = "points", time_s = [...],
   percent = [...]}`` or ``drive_csv = "file.csv"`` (header ``time_s,percent``); ``seed`` (int).
 * ``spike_trains``: ``path = "file.csv" | "file.mat"``, ``format = "auto" | "csv" | "mat"``,
-  ``unit_order = "first_discharge" | "file"`` (.mat only; see :func:`loaders.load_decomposed_mat`).
+  ``unit_order = "first_discharge" | "file"`` (.mat only; see :func:`loaders.load_decomposed_mat`),
+  ``pool = "decomposed" | "reconstructed"`` (.mat only): only the decomposed units fire (pool units
+  1..m, the default), or the whole pool is reconstructed from them (eq 1-2 driven by the common
+  drive of the decomposed units, :mod:`neuromech.reconstruction`; ``[reconstruction]`` parameters).
 
 :func:`load_config` validates all of it, reads every input file and builds the muscle and the spike
 trains, so a config it returns runs; every problem is a one-line
@@ -39,6 +42,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -62,15 +66,20 @@ from .spikes import SpikeTrains
 __all__ = ["SimulationConfig", "SimulationSettings", "load_config", "dump_parameters",
            "INPUT_KINDS", "MODELS"]
 
-TOP_KEYS = ("description", "preset", "preset_file", "parameters", "input", "simulation")
+#: ``[calibration]``: what a subject file (``neuromech calibrate-subject``) was fitted on; read by
+#: predict-force, ignored by the other commands.
+TOP_KEYS = ("description", "preset", "preset_file", "parameters", "input", "simulation", "calibration")
 INPUT_KINDS = ("stimulation", "voluntary", "spike_trains")
 MODELS = ("hill", "twitch")
 #: Allowed keys of ``[input]`` for each kind.
 INPUT_KEYS = {
     "stimulation": ("kind", "trains", "pulses_csv"),
     "voluntary": ("kind", "drive", "drive_csv", "seed"),
-    "spike_trains": ("kind", "path", "format", "unit_order"),
+    "spike_trains": ("kind", "path", "format", "unit_order", "pool"),
 }
+#: ``input.pool`` of a .mat recording: only its decomposed units fire (pool units 1..m), or the
+#: whole pool is reconstructed from them (:mod:`neuromech.reconstruction`).
+POOLS = ("decomposed", "reconstructed")
 TRAIN_KEYS = ("onset_s", "duration_s", "frequency_Hz", "intensity_mA", "pulse_width_us")
 #: Keys of ``input.drive`` for each shape (``shape`` itself aside).
 DRIVE_SHAPES = {
@@ -286,6 +295,12 @@ def _check_input(raw: Mapping, base_dir: Path, params: Parameters) -> dict:
                                                               inp.get("unit_order", "first_discharge"), UNIT_ORDERS))
         if "unit_order" in inp and fmt != "mat":
             raise InputError("input.unit_order", "only applies to .mat recordings", "leave it out for CSV")
+        out["pool"] = _choice("input.pool", inp.get("pool", "decomposed"), POOLS)
+        if out["pool"] == "reconstructed" and fmt != "mat":
+            raise InputError("input.pool", "'reconstructed' needs a decomposed .mat recording", "decomposed for CSV")
+        if out["pool"] == "reconstructed" and "unit_order" in inp:
+            raise InputError("input.unit_order", "not used with pool = 'reconstructed' (units are placed "
+                             "by their threshold)", "leave it out")
     return out
 
 
@@ -408,6 +423,7 @@ class SimulationConfig:
     parameter_source: str = ""
     description: str = ""
     recording: Any = None
+    reconstruction: Any = None
     _built: tuple | None = field(default=None, repr=False, compare=False)
 
     # -- construction ------------------------------------------------------------------
@@ -484,6 +500,15 @@ class SimulationConfig:
             raise InputError("input.path", f"{path}: {m} decomposed units, more than the muscle's {n}",
                              f"anatomy.n_units >= {m}")
         self.recording = rec
+        if self.input.get("pool") == "reconstructed":
+            from .reconstruction import reconstruct_pool, recording_trains
+
+            duration = self.simulation.duration_s or rec.duration_s
+            pool = reconstruct_pool(recording_trains(rec), muscle, self.params, duration, field_name="input.path")
+            for w in pool.warnings:
+                print(f"neuromech: warning: {w}", file=sys.stderr)
+            self.reconstruction = pool
+            return pool.spikes
         # the recorded units become pool units 1..m (the smallest, recruited first); the rest stay silent
         return SpikeTrains.from_lists([rec.spikes.unit(i) for i in range(m)], n_units=n, field=str(path))
 

@@ -6,6 +6,7 @@ stated) or a :class:`~neuromech.result.Result` plus a column name. Windows are c
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -13,7 +14,8 @@ import numpy as np
 from .errors import InputError
 
 __all__ = ["nrmse", "PlateauStats", "plateau_stats", "window_values", "ripple", "fusion_index",
-           "normalise_by_max", "is_monotonic"]
+           "normalise_by_max", "is_monotonic", "instantaneous_rate", "hann_smooth", "smoothed_rate",
+           "UnitMatch", "unit_match", "discharge_rate_grid"]
 
 
 def _as_1d(x, name: str) -> np.ndarray:
@@ -117,3 +119,80 @@ def is_monotonic(values, increasing: bool = True, strict: bool = True) -> bool:
     if not increasing:
         d = -d
     return bool(np.all(d > 0) if strict else np.all(d >= 0))
+
+
+# ----------------------------------------------------------------------------- discharge rates
+# The leave-one-out metric of Caillet et al. 2022 (issue 12): a unit's instantaneous discharge
+# rate, held from one discharge to the next, smoothed by a 400 ms Hann window (De Luca 1987).
+
+#: An inter-spike interval at least this long is a pause: the unit is silent there (rate 0), s.
+PAUSE_ISI_S = 0.4
+#: Length of the Hann window that smooths an instantaneous discharge rate, s.
+HANN_WINDOW_S = 0.4
+#: Time step of the grid the rates are sampled on by default, s.
+RATE_GRID_DT_S = 1e-3
+
+
+def instantaneous_rate(times_s, time_s) -> np.ndarray:
+    """A unit's instantaneous discharge rate on the grid ``time_s`` (Hz), shape of ``time_s``.
+
+    Between discharges k and k+1 the rate is ``1 / ISI_k``, held from t_k up to t_{k+1}; an ISI
+    of :data:`PAUSE_ISI_S` or more is a pause (rate 0); the rate is 0 before the first and after
+    the last discharge. ``times_s``: the unit's discharge times (s), sorted.
+    """
+    t = np.asarray(times_s, dtype=float).ravel()
+    g = np.asarray(time_s, dtype=float).ravel()
+    out = np.zeros(g.size)
+    if t.size < 2:
+        return out
+    isi = np.diff(t)
+    rate = np.where(isi < PAUSE_ISI_S, 1.0 / isi, 0.0)
+    k = np.searchsorted(t, g, side="right") - 1       # last discharge at or before each sample
+    inside = (k >= 0) & (k < t.size - 1)
+    out[inside] = rate[k[inside]]
+    return out
+
+
+def hann_smooth(values, dt_s: float, window_s: float = HANN_WINDOW_S) -> np.ndarray:
+    """``values`` smoothed by a unit-gain Hann window of ``window_s`` (centred, zero-padded)."""
+    n = max(3, int(round(window_s / dt_s)) | 1)      # odd: centred on each sample
+    w = np.hanning(n + 2)[1:-1]                        # no zero end weights
+    w /= w.sum()
+    return np.convolve(np.asarray(values, dtype=float), w, mode="same")
+
+
+def smoothed_rate(times_s, time_s, window_s: float = HANN_WINDOW_S) -> np.ndarray:
+    """:func:`instantaneous_rate` smoothed by :func:`hann_smooth` (Hz); ``time_s`` uniform."""
+    g = np.asarray(time_s, dtype=float).ravel()
+    dt = float(g[1] - g[0]) if g.size > 1 else RATE_GRID_DT_S
+    return hann_smooth(instantaneous_rate(times_s, g), dt, window_s)
+
+
+class UnitMatch(NamedTuple):
+    """Recorded vs predicted discharges of one unit (Caillet et al. 2022's validation metrics)."""
+    n_discharges: int        # recorded discharges
+    nrmse_percent: float     # RMS(predicted - recorded smoothed rate) / max(recorded) x 100
+    r2: float                # squared Pearson correlation of the two smoothed rates
+    onset_error_s: float     # first predicted minus first recorded discharge
+    offset_error_s: float    # last predicted minus last recorded discharge
+
+
+def unit_match(recorded_s, predicted_s, time_s) -> UnitMatch:
+    """Compare a unit's recorded and predicted discharge times over the grid ``time_s`` (uniform,
+    the whole record). A prediction with no discharge scores r^2 = 0 and NaN onset/offset errors."""
+    rec = np.asarray(recorded_s, dtype=float).ravel()
+    pred = np.asarray(predicted_s, dtype=float).ravel()
+    if rec.size < 2:
+        raise InputError("recorded", f"{rec.size} discharge(s)", ">= 2 discharges")
+    a, b = smoothed_rate(rec, time_s), smoothed_rate(pred, time_s)
+    peak = float(a.max())
+    e = float(np.sqrt(np.mean((b - a) ** 2)) / peak * 100.0) if peak > 0 else math.nan
+    r2 = float(np.corrcoef(a, b)[0, 1] ** 2) if b.std() > 0 and a.std() > 0 else 0.0
+    on = float(pred[0] - rec[0]) if pred.size else math.nan
+    off = float(pred[-1] - rec[-1]) if pred.size else math.nan
+    return UnitMatch(int(rec.size), e, r2, on, off)
+
+
+def discharge_rate_grid(duration_s: float, dt_s: float = RATE_GRID_DT_S) -> np.ndarray:
+    """The uniform grid ``0, dt, ..., < duration_s`` the rate metrics are sampled on (s)."""
+    return np.arange(0.0, float(duration_s), float(dt_s))

@@ -132,6 +132,17 @@ def _schema() -> dict[str, Field]:
         "stimulation.c2": _pos("slope of the recruitment curve"),
         "stimulation.c3": Field(float, -10.0, 10.0, doc="inflection point of the recruitment curve"),
         "simulation.dt_s": _pos("integration step", hi=0.01),
+        # whole-pool reconstruction from decomposed units (neuromech.reconstruction, issue 12): the
+        # pool's thresholds on the common drive's Hz scale, theta_i = A + d0 + s RTE_i, A the mean
+        # of the three lowest decomposed thresholds; ranges: |d0| and s well past the calibrated
+        # values on the records (d0 -2..-6 Hz, s 0.18-0.42 Hz/%; eq 2's gain is 0.27)
+        "reconstruction.drive_offset_Hz": Field(float, -50.0, 50.0, doc="common drive (Hz) at which the "
+                                                "pool's first unit is recruited, relative to the lowest "
+                                                "decomposed recruits, d0"),
+        "reconstruction.drive_gain_Hz_per_percent": Field(float, 0.01, 5.0, doc="common drive per % MVC "
+                                                          "of eq 1's thresholds (eq 2's gain), s"),
+        "reconstruction.min_rate_Hz": Field(float, 0.5, 50.0, doc="lowest discharge rate of a "
+                                            "reconstructed unit"),
     }
     for t in TYPES:
         s[f"anatomy.type_fractions.{t}"] = Field(float, 0.0, 1.0, doc=f"fraction of {t} units")
@@ -153,7 +164,8 @@ SCHEMA: dict[str, Field] = _schema()
 #: Keys a parameter set may leave out (the code has a default or an alternative for them).
 OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervation_ratio",
                        "anatomy.innervation_ratio_range", "anatomy.innervation_profile",
-                       "twitch.scale_by_fibres", "simulation.dt_s")
+                       "twitch.scale_by_fibres", "simulation.dt_s", "reconstruction.drive_offset_Hz",
+                       "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz")
 
 #: Keys of a sub-muscle entry (``[[anatomy.submuscles]]``).
 SUBMUSCLE_SCHEMA = {

@@ -1,0 +1,168 @@
+"""Issue 12's real-data numbers, cross-validated: ``python -m benchmarks.real_data [--out FILE]
+[--figures DIR]`` (needs ../shared/data; ~3 min on 2 cores).
+
+Force (NRMSE = RMSE / range of the recorded force, eq 29), each calibrated on one set of units and
+the force, then predicted from units the calibration did not see (``calibrate_subject`` ->
+``predict_force``):
+
+* TA_35_D -> TA_35_H and the reverse: one contraction, two decompositions (the issue's target);
+* half against half: TA_35_D's units split by recruitment order (odd / even ranks), calibrated on
+  one half, predicted from the other (both ways);
+* ramp-up against ramp-down: calibrated on 0-17 s of TA_35_D (ramp up, half the plateau),
+  scored on the 17-34 s it never saw (the prediction runs the whole record).
+
+Discharges: the leave-one-out of Caillet et al. 2022 on TA_35_D, TA_35_H and GM_30 (0-36 s), with
+their published numbers beside ours.
+
+Force scaling (the records' force is in arbitrary units): baseline (median of the first 0.5 s)
+removed, the 95th percentile set to the task's nominal level (35 % MVC) of a 600 N nominal MVC
+(the tibialis preset's F_max), i.e. ``force_N = 6 * force_percent_MVC``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import neuromech as nm
+from neuromech.loaders import load_decomposed_mat
+from neuromech.reconstruction import leave_one_out, predict_force, recording_trains
+from neuromech.result import atomic_write_text
+
+from estimation.recording import load_force
+from estimation.subject import calibrate_subject
+
+DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "decomposed-hdsemg"
+NOMINAL_MVC_N = 600.0
+CAILLET_2022 = {"TA_35_D": (14.2, 0.869, -0.42), "TA_35_H": (14.9, 0.856, -0.32), "GM_30": (16.7, 0.784, -0.59)}
+
+
+def force_N(name: str, plateau_percent: float = 35.0):
+    """(time_s, force_N) of a record under the nominal scaling of the module docstring."""
+    r = load_force(DATA / f"{name}.mat").to_mvc_percent(plateau_percent=plateau_percent)
+    return np.arange(r.force.size) / r.fsamp_Hz, r.force * NOMINAL_MVC_N / 100.0
+
+
+def score(params, trains, t_ref, f_ref, duration, window=None) -> tuple[float, np.ndarray, np.ndarray]:
+    res, _ = predict_force(trains, params, duration, output_dt_s=0.01)
+    ref = np.interp(res.time_s, t_ref, f_ref)
+    m = np.ones(res.time_s.size, bool) if window is None else (res.time_s >= window[0]) & (res.time_s <= window[1])
+    return float(np.sqrt(np.mean((res.force_N[m] - ref[m]) ** 2)) / np.ptp(ref[m])), res.time_s, res.force_N
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", help="write the numbers as JSON here")
+    ap.add_argument("--figures", help="write the docs' figures to this folder")
+    args = ap.parse_args(argv)
+    if not DATA.is_dir():
+        print(f"no data folder at {DATA}")
+        return 2
+    base = nm.load_preset("tibialis_caillet")
+    out: dict = {"machine": f"{platform.machine()} {platform.processor() or ''}, {__import__('os').cpu_count()} cores",
+                 "date": time.strftime("%Y-%m-%d"), "load_average": __import__("os").getloadavg()[0]}
+    rec = {n: load_decomposed_mat(DATA / f"{n}.mat") for n in ("TA_35_D", "TA_35_H", "GM_30")}
+    tr = {n: recording_trains(r) for n, r in rec.items()}
+    fr = {n: force_N(n) for n in ("TA_35_D", "TA_35_H")}
+    T = rec["TA_35_D"].duration_s
+
+    cal = {}
+    for n in ("TA_35_D", "TA_35_H"):
+        t0 = time.perf_counter()
+        c = calibrate_subject(tr[n], *fr[n], base, T)
+        cal[n] = c
+        print(f"calibrated on {n}: {c.summary()}  [{time.perf_counter() - t0:.1f} s]", flush=True)
+    force = {}
+    for a, b in (("TA_35_D", "TA_35_H"), ("TA_35_H", "TA_35_D")):
+        e, t, f = score(cal[a].params, tr[b], *fr[b], T)
+        force[f"{a} -> {b}"] = e
+        print(f"force: calibrated on {a}, predicted from {b}'s {len(tr[b])} units: NRMSE {100 * e:.2f} %", flush=True)
+        if a == "TA_35_D":
+            pred_fig = (t, f)
+    # half against half (recruitment order, odd / even)
+    order = np.argsort([x[0] for x in tr["TA_35_D"]])
+    halves = [[tr["TA_35_D"][i] for i in order[0::2]], [tr["TA_35_D"][i] for i in order[1::2]]]
+    for k in (0, 1):
+        c = calibrate_subject(halves[k], *fr["TA_35_D"], base, T)
+        e, _, _ = score(c.params, halves[1 - k], *fr["TA_35_D"], T)
+        force[f"TA_35_D half {k} -> half {1 - k}"] = e
+        print(f"force: TA_35_D half {k} -> half {1 - k}: NRMSE {100 * e:.2f} % (self-fit {100 * c.nrmse:.2f} %)", flush=True)
+    # ramp up + half plateau -> the rest
+    t_cut = 17.0
+    early = [x[x < t_cut] for x in tr["TA_35_D"]]
+    tf, ff = fr["TA_35_D"]
+    keep = tf <= t_cut
+    c = calibrate_subject(early, tf[keep], ff[keep], base, t_cut)
+    e, _, _ = score(c.params, tr["TA_35_D"], tf, ff, T, window=(t_cut, T))
+    force["TA_35_D 0-17 s -> 17-34 s"] = e
+    print(f"force: TA_35_D calibrated on 0-{t_cut:g} s, scored on {t_cut:g}-{T:.0f} s: NRMSE {100 * e:.2f} %", flush=True)
+    out["force_nrmse"] = force
+    out["calibration"] = {n: {"estimates": c.estimates, "intervals": c.intervals, "fit_nrmse": c.nrmse}
+                          for n, c in cal.items()}
+
+    loo = {}
+    for n, t1 in (("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0)):
+        r = rec[n]
+        d = r.duration_s if t1 is None else t1
+        trains = tr[n] if t1 is None else [x[x < t1] for x in tr[n]]
+        t0 = time.perf_counter()
+        L = leave_one_out(trains, r.time_s, r.force, d)
+        s = L.summary()
+        s["wall_s"] = time.perf_counter() - t0
+        s["caillet_2022"] = dict(zip(("nrmse_percent", "r2", "onset_error_s"), CAILLET_2022[n]))
+        loo[n] = s
+        print(f"leave-one-out {n}: median nRMSE {s['median_nrmse_percent']:.1f} % (mean {s['mean_nrmse_percent']:.1f}; "
+              f"Caillet's mean {CAILLET_2022[n][0]}), "
+              f"mean r^2 {s['mean_r2']:.3f} ({CAILLET_2022[n][1]}), median onset {s['median_onset_error_s']:+.2f} s "
+              f"({CAILLET_2022[n][2]:+.2f}), {s['wall_s']:.1f} s", flush=True)
+        if n == "TA_35_D":
+            loo_fig = L
+    out["leave_one_out"] = loo
+    if args.out:
+        atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
+    if args.figures:
+        _figures(Path(args.figures), pred_fig, fr["TA_35_H"], force["TA_35_D -> TA_35_H"], loo_fig)
+    return 0
+
+
+def _figures(folder: Path, pred, ref, e, loo) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from neuromech.result import finish_figure
+
+    folder.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(ref[0], ref[1], "k", lw=1.0, label="recorded (nominal N)")
+    ax.plot(pred[0], pred[1], "C3", lw=1.0, label=f"predicted from TA_35_H's 21 units (NRMSE {100 * e:.1f} %)")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("force (N)")
+    ax.set_title("calibrated on TA_35_D, predicted blind from the other decomposition")
+    ax.legend(frameon=False, loc="upper right")
+    finish_figure(fig, folder / "real_predicted_force.png")
+
+    from neuromech.metrics import discharge_rate_grid, smoothed_rate
+
+    rec = load_decomposed_mat(DATA / "TA_35_D.mat")
+    trains = recording_trains(rec)
+    g = discharge_rate_grid(rec.duration_s, 0.005)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    order = np.argsort([m.nrmse_percent for m in loo.metrics])
+    for ax, j in zip(axes, (order[len(order) // 2], order[-1])):
+        ax.plot(g, smoothed_rate(trains[j], g), "k", lw=1.0, label="recorded")
+        ax.plot(g, smoothed_rate(loo.predicted[j], g), "C0", lw=1.0, label="predicted (left out)")
+        m = loo.metrics[j]
+        ax.set_title(f"TA_35_D unit {loo.unit[j]}: nRMSE {m.nrmse_percent:.1f} %, r$^2$ {m.r2:.2f}")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("smoothed discharge rate (Hz)")
+    axes[0].legend(frameon=False)
+    finish_figure(fig, folder / "real_leave_one_out.png")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

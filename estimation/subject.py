@@ -1,0 +1,235 @@
+"""Subject calibration for force prediction from decomposed motor units (issue 12).
+
+``calibrate_subject`` fits, on one contraction with its force in N, the parameters that
+:func:`neuromech.predict_force` needs beyond the preset:
+
+* ``mechanics.F_max_N``: the muscle's maximal force;
+* ``reconstruction.drive_offset_Hz`` (d0) and ``reconstruction.drive_gain_Hz_per_percent`` (s):
+  where eq 1's thresholds sit on the common drive's Hz scale, ``theta_i = A + d0 + s RTE_i`` (A:
+  the lowest decomposed thresholds), which sets how many undecomposed units the drive recruits and
+  how fast they fire.
+
+First a coarse grid over (d0, s) with F_max scaled by linear least squares at each point (the
+misfit is piecewise in d0 and s: units enter and leave), then all three refined together.
+
+The refinement is least squares (scipy's trust-region reflective, bounded) of the predicted against the recorded
+force on a 10 ms grid, each residual a forward run of the reconstructed pool (0.5 ms step: its force
+differs from the 0.1 ms step's by < 3e-4 of the peak). 95 % intervals from the Gauss-Newton
+covariance ``s^2 (J'J)^-1``, with the residual variance inflated by the residuals' correlation time
+(neighbouring 10 ms residuals are not independent): they say how well the record pins the values,
+not how they vary across days.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+import neuromech as nm
+from neuromech.errors import InputError, SolverError
+from neuromech.reconstruction import predict_force, reconstruct_pool, reconstruction_settings
+
+__all__ = ["SubjectCalibration", "calibrate_subject", "FIT_NAMES", "sha256"]
+
+#: Fitted parameter keys, in order, with their bounds; the gain s only with ``fit_gain=True``:
+#: one contraction does not pin it (a ridge with F_max: on half of TA_35_D's units the fit went to
+#: s = 0.9 Hz/%, F_max = 2600 N with the same 5.7 % NRMSE as s = 0.27, and predicted the other
+#: half 14 % off instead of 11 %), so by default it stays at the parameters' value (eq 2's gain).
+FIT_NAMES = ("mechanics.F_max_N", "reconstruction.drive_offset_Hz", "reconstruction.drive_gain_Hz_per_percent")
+BOUNDS = ((10.0, 1e5), (-50.0, 50.0), (0.01, 5.0))
+#: Step and sample spacing of the forward runs inside the fit, s.
+FIT_DT_S = 5e-4
+FIT_OUTPUT_DT_S = 0.01
+#: The coarse grid of the first stage: drive gains s (Hz per % MVC) and offsets added to the
+#: start's d0 (Hz); its runs use a 1 ms step (force within 1.2e-3 of the 0.1 ms step's peak).
+GRID_GAIN = (0.08, 0.12, 0.18, 0.27, 0.4, 0.6, 0.9)
+GRID_OFFSET = (-10.0, -8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0)
+GRID_DT_S = 1e-3
+
+
+def sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+@dataclass
+class SubjectCalibration:
+    """Result of :func:`calibrate_subject`: ``params`` (the calibrated set), ``estimates`` and
+    ``intervals`` (95 %, per key of :data:`FIT_NAMES`), the solver's ``status``/``message``,
+    ``nrmse`` (eq 29 of the fit, dimensionless), the recorded and fitted force on the fit grid."""
+
+    params: nm.Parameters
+    estimates: dict
+    intervals: dict
+    status: int
+    message: str
+    nrmse: float
+    n_evaluations: int
+    wall_s: float
+    time_s: np.ndarray = field(repr=False)
+    force_N: np.ndarray = field(repr=False)
+    fitted_N: np.ndarray = field(repr=False)
+    provenance: dict = field(default_factory=dict)
+
+    def summary(self) -> str:
+        lines = [f"subject calibration: {self.message} (status {self.status}), fit NRMSE "
+                 f"{100 * self.nrmse:.2f} %, {self.n_evaluations} forward runs, {self.wall_s:.1f} s"]
+        for k in self.estimates:
+            lo, hi = self.intervals[k]
+            lines.append(f"  {k} = {self.estimates[k]:.6g}  (95 %: {lo:.4g} .. {hi:.4g})")
+        return "\n".join(lines)
+
+    def to_toml(self, path, base: str, base_kind: str = "preset", overrides: dict | None = None) -> None:
+        """A subject file: a config every command takes as ``--muscle`` (its base, the base
+        config's ``overrides`` (flat keys) and the identified values as ``[parameters]``, and
+        ``[calibration]``: what it was fitted on)."""
+        from neuromech.config import _toml_value
+        from neuromech.result import atomic_write_text
+
+        q = _toml_value
+
+        out = [f"description = {q('subject calibration (neuromech calibrate-subject) on ' + self.provenance.get('recording', '?'))}",
+               f"{base_kind} = {q(base)}", "", "[parameters]"]
+        values = {k: v for k, v in (overrides or {}).items() if k not in self.estimates}
+        values.update(self.estimates)
+        for k, v in values.items():          # dotted keys: [parameters] mechanics.F_max_N = ...
+            out.append(f"{'.'.join(_key(part) for part in k.split('.'))} = {_toml_value(v)}")
+        out += ["", "[calibration]", f"base_{base_kind} = {q(base)}"]
+        for k, v in self.provenance.items():
+            out.append(f"{k} = {q(v) if isinstance(v, str) else repr(v)}")
+        out += [f"status = {self.status}", f"message = {q(self.message)}", f"fit_nrmse = {self.nrmse!r}",
+                f"n_evaluations = {self.n_evaluations}"]
+        for k in self.estimates:
+            lo, hi = self.intervals[k]
+            out.append(f'"{k}.ci95" = [{lo!r}, {hi!r}]')
+        atomic_write_text(path, "\n".join(out) + "\n")
+
+    def plot(self, path=None, title: str | None = None):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        from neuromech.result import finish_figure
+
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.plot(self.time_s, self.force_N, "k", lw=1.2, label="recorded")
+        ax.plot(self.time_s, self.fitted_N, "C3", lw=1.0, label=f"calibrated model (NRMSE {100 * self.nrmse:.1f} %)")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("force (N)")
+        ax.legend(frameon=False)
+        ax.set_title(title or "subject calibration")
+        return finish_figure(fig, path)
+
+
+def _key(part: str) -> str:
+    return part if part.replace("_", "").isalnum() else '"' + part + '"'
+
+
+def _correlation_samples(r: np.ndarray) -> float:
+    """Samples per independent residual: 1 + 2 sum of the autocorrelation up to its first zero."""
+    r = r - r.mean()
+    v = float(np.dot(r, r))
+    if v <= 0:
+        return 1.0
+    tau = 1.0
+    for lag in range(1, min(r.size // 2, 2000)):
+        rho = float(np.dot(r[:-lag], r[lag:])) / v
+        if rho <= 0:
+            break
+        tau += 2 * rho
+    return tau
+
+
+def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, duration_s: float,
+                      fit_gain: bool = False, progress: bool = False) -> SubjectCalibration:
+    """Fit F_max and d0 (and s with ``fit_gain``; :data:`FIT_NAMES`) so that the reconstructed pool's force matches ``force_N`` (N).
+
+    ``trains``: the decomposed units' discharge times (s), file order; ``force_time_s``,
+    ``force_N``: the recorded force, which must cover ``[0, duration_s]``. Raises
+    :class:`~neuromech.errors.SolverError` (with the solver's status) when the fit fails.
+    """
+    from scipy.optimize import least_squares
+
+    ft = np.asarray(force_time_s, dtype=float)
+    f = np.asarray(force_N, dtype=float)
+    if ft.ndim != 1 or ft.shape != f.shape or ft.size < 2:
+        raise InputError("force", "time and force of different lengths", "two equal 1-D arrays, >= 2 samples")
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
+        raise InputError("force", "NaN or infinite sample", "finite values")
+    if np.ptp(f) <= 0:
+        raise InputError("force_N", "constant force", "a contraction (varying force)")
+    t0 = time.perf_counter()
+    names = FIT_NAMES if fit_gain else FIT_NAMES[:2]
+    grid_dt = FIT_OUTPUT_DT_S
+    n_eval = [0]
+    muscle = nm.Muscle.from_parameters(params)
+    # the uncalibrated start: eq 2's gain, the lowest decomposed units at the pool's first threshold
+    start_pool = reconstruct_pool(trains, muscle, params, duration_s)
+    x0 = np.array([params["mechanics"]["F_max_N"], start_pool.drive_offset_Hz, start_pool.drive_gain_Hz_per_percent])
+
+    def run(x, dt_s=FIT_DT_S):
+        p = params.override(dict(zip(names, (float(v) for v in x))))
+        res, _ = predict_force(trains, p, duration_s, dt_s=dt_s, output_dt_s=grid_dt)
+        n_eval[0] += 1
+        if progress:
+            print(f"neuromech: calibrate-subject: forward run {n_eval[0]}", file=sys.stderr, flush=True)
+        return res.time_s, res.force_N
+
+    # 1. a coarse grid over (d0, s), F_max scaled by least squares at each point (the force is
+    #    nearly proportional to F_max: doubling it doubles the force to 1 %): the misfit is
+    #    piecewise in (d0, s) (units enter and leave), so a local solver alone stalls
+    lo = np.array([b[0] for b in BOUNDS])[:len(names)]
+    hi = np.array([b[1] for b in BOUNDS])[:len(names)]
+    x0 = x0[:len(names)]
+    ref = None
+    best = (math.inf, x0)
+    for s_ in (GRID_GAIN if fit_gain else (None,)):
+        for d_ in GRID_OFFSET:
+            x = np.array([x0[0], x0[1] + d_] + ([s_] if fit_gain else []))
+            t, y = run(x, dt_s=GRID_DT_S)
+            if ref is None:
+                ref = np.interp(t, ft, f)
+            k = float(np.dot(y, ref) / np.dot(y, y)) if np.dot(y, y) > 0 else 0.0
+            if not k > 0:
+                continue
+            x[0] = float(np.clip(x[0] * k, lo[0], hi[0]))
+            e = float(np.sum((k * y - ref) ** 2))
+            if e < best[0]:
+                best = (e, x)
+    x0 = np.clip(best[1], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+
+    # 2. local refinement of all three, steps large enough to see past single-unit events
+    def resid(x):
+        _, y = run(x)
+        return y - ref
+
+    try:
+        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=np.array([max(x0[0] * 0.1, 1.0), 1.0, 0.05])[:len(names)],
+                            diff_step=np.array([1e-2, 0.05 / max(abs(x0[1]), 1.0), 0.05])[:len(names)], max_nfev=100)
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise SolverError(f"calibrate-subject: the fit failed ({e})", status="exception") from None
+    if sol.status <= 0 or not np.all(np.isfinite(sol.x)) or not np.all(np.isfinite(sol.fun)):
+        raise SolverError(f"calibrate-subject: the fit did not converge ({sol.message})", status=str(sol.status))
+    est = dict(zip(names, (float(v) for v in sol.x)))
+    r = sol.fun
+    dof = max(r.size - sol.x.size, 1)
+    s2 = float(np.dot(r, r)) / dof * _correlation_samples(r)
+    J = sol.jac
+    try:
+        cov = np.linalg.inv(J.T @ J) * s2
+        sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    except np.linalg.LinAlgError:
+        sd = np.full(sol.x.size, np.inf)
+    ints = {k: (float(est[k] - 1.96 * sd[i]), float(est[k] + 1.96 * sd[i])) for i, k in enumerate(names)}
+    fitted = ref + r
+    nrmse = float(np.sqrt(np.mean(r ** 2)) / np.ptp(ref))
+    return SubjectCalibration(params.override(est), est, ints, int(sol.status), str(sol.message), nrmse,
+                              n_eval[0], time.perf_counter() - t0, t, ref, fitted)

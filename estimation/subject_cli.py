@@ -1,0 +1,309 @@
+"""``neuromech calibrate-subject``, ``predict-force`` and ``validate-units`` (issue 12).
+
+    neuromech calibrate-subject REC.mat --force FORCE.csv --muscle CFG -o subject.toml [--plot FIG.png]
+    neuromech predict-force REC.mat --muscle subject.toml -o force.csv [--plot FIG.png] [--duration S]
+    neuromech validate-units REC.mat --muscle CFG -o loo.csv --spikes loo_spikes.csv
+        [--unit N|mvc_percent|arbitrary] [--plateau-percent L] [--window T0:T1] [--plot FIG.png]
+
+REC.mat: a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``). FORCE.csv:
+``time_s,force_N`` (N), covering the recording's discharges; with ``--force`` the .mat's
+``ref_signal`` is not read. ``predict-force`` never reads the recording's force (its length, the
+record's duration, is the default ``--duration``). ``validate-units`` reads the force
+(``ref_signal``, or ``--force``) for each left-out unit's recruitment threshold; the force's unit
+does not matter to it (``--unit`` and ``--plateau-percent`` are accepted for symmetry with
+``estimate-drive`` and only checked).
+"""
+from __future__ import annotations
+
+import csv
+import io
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from neuromech.errors import InputError, SolverError
+
+from .cli import PROG, _check_out, _distinct, _load_muscle, _parse_window
+
+
+def _recording(path: str):
+    from neuromech.loaders import load_decomposed_mat
+
+    return load_decomposed_mat(path)
+
+
+def _trains(rec, t1_s: float | None = None) -> list[np.ndarray]:
+    from neuromech.reconstruction import recording_trains
+
+    tr = recording_trains(rec)
+    if t1_s is not None:
+        tr = [a[a < t1_s] for a in tr]
+    return tr
+
+
+def _span(trains) -> tuple[float, float]:
+    nz = [a for a in trains if a.size]
+    if not nz:
+        raise InputError("REC.mat", "no discharges", ">= 1 decomposed unit that fires")
+    return min(a[0] for a in nz), max(a[-1] for a in nz)
+
+
+def _force_csv(path: str, trains, option: str = "--force"):
+    from neuromech.loaders import read_force_csv
+
+    t, f, name = read_force_csv(path, column="force_N")
+    lo, hi = _span(trains)
+    if t[0] > lo + 1e-9 or t[-1] < hi - 1e-9:
+        raise InputError(option, f"{path}: the force covers {t[0]:g}..{t[-1]:g} s, not the recording's "
+                         f"discharges {lo:g}..{hi:g} s", "a force record spanning every discharge")
+    return t, f
+
+
+def _check_subject(spec: str) -> dict | None:
+    """The ``[calibration]`` table of a subject file (None for another config); a subject file
+    whose base preset is not the one it names is refused."""
+    p = Path(spec)
+    if not p.is_file():
+        return None
+    from neuromech.config import read_toml
+
+    raw = read_toml(p, "--muscle")
+    cal = raw.get("calibration")
+    if cal is None:
+        return None
+    if not isinstance(cal, dict):
+        raise InputError("--muscle", f"{spec}: [calibration] is not a table")
+    for kind in ("preset", "preset_file"):
+        if f"base_{kind}" in cal and raw.get(kind) != cal[f"base_{kind}"]:
+            raise InputError("--muscle", f"{spec}: a subject file calibrated on {kind} {cal[f'base_{kind}']!r} "
+                             f"now names {kind} {raw.get(kind)!r}", f"{kind} = {cal[f'base_{kind}']!r} (recalibrate "
+                             "for another muscle)")
+    return cal
+
+
+# ----------------------------------------------------------------------------- calibrate-subject
+
+def _cmd_calibrate_subject(args) -> int:
+    from .subject import calibrate_subject, sha256
+
+    out = _check_out(args.output, "-o")
+    plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
+    _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
+    from neuromech.cli import check_distinct_outputs
+
+    check_distinct_outputs({"-o": out, "--plot": plot}, {"--force": args.force})
+    _check_subject(args.muscle)
+    params, _ = _load_muscle(args.muscle)
+    rec = _recording(args.recording)
+    trains = _trains(rec)
+    ft, f = _force_csv(args.force, trains)
+    duration = float(ft[-1])
+    _check_pool(params, rec)
+    _warn_short(trains, args.recording)
+    print(f"{PROG}: calibrate-subject: fitting {Path(args.recording).name} against {Path(args.force).name} "
+          f"({duration:g} s)...", file=sys.stderr, flush=True)
+    try:
+        cal = calibrate_subject(trains, ft, f, params, duration, fit_gain=args.fit_gain, progress=not args.quiet)
+    except SolverError as e:
+        print(f"{PROG}: calibrate-subject: {e}", file=sys.stderr)
+        return 1
+    base_kind, base, overrides = _base_of(args.muscle)
+    cal.provenance = {"recording": str(Path(args.recording).resolve()), "recording_sha256": sha256(args.recording),
+                      "force": str(Path(args.force).resolve()), "force_sha256": sha256(args.force),
+                      "muscle": str(args.muscle), "duration_s": duration}
+    cal.to_toml(out, base, base_kind, overrides)
+    if plot:
+        cal.plot(plot, title=f"calibration on {Path(args.recording).name}")
+    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}", file=sys.stderr)
+    return 0
+
+
+def _check_pool(params, rec) -> None:
+    """The --muscle's pool holds every decomposed unit (refused before any work)."""
+    import neuromech as nm
+
+    n = nm.Muscle.from_parameters(params).n_units
+    if rec.n_decomposed > n:
+        raise InputError("--muscle", f"a pool of {n} units is smaller than the recording's {rec.n_decomposed} "
+                         "decomposed units", f"anatomy.n_units >= {rec.n_decomposed}")
+
+
+def _base_of(spec: str) -> tuple[str, str, dict]:
+    """(``preset`` | ``preset_file``, value, the config's ``[parameters]`` overrides, flat) that a
+    subject file calibrated from ``spec`` names: a config's base and overrides are carried over, so
+    the subject file stays a config every command reads."""
+    p = Path(spec)
+    if not p.exists():
+        return "preset", spec, {}
+    from neuromech.config import read_toml
+    from neuromech.parameters import flatten
+
+    raw = read_toml(p, "--muscle")
+    over = flatten(raw.get("parameters", {})) if isinstance(raw.get("parameters", {}), dict) else {}
+    if "preset" in raw:
+        return "preset", raw["preset"], over
+    if "preset_file" in raw:
+        return "preset_file", str((p.resolve().parent / raw["preset_file"]).resolve()), over
+    return "preset_file", str(p.resolve()), {}     # a parameter file: it is the base
+
+
+def _warn_short(trains, source: str) -> None:
+    from neuromech.reconstruction import MIN_DISCHARGES
+
+    for j, a in enumerate(trains):
+        if a.size < MIN_DISCHARGES:
+            print(f"{PROG}: warning: {source}: unit {j + 1} has {a.size} discharge(s), fewer than "
+                  f"{MIN_DISCHARGES}: skipped", file=sys.stderr)
+
+
+def register_calibrate_subject(subparsers) -> None:
+    s = subparsers.add_parser("calibrate-subject", help="fit the subject parameters force prediction needs",
+                              description="Fit F_max and the pool's drive thresholds (d0, s) so that the "
+                                          "reconstructed pool of REC.mat makes the force of FORCE.csv; write a "
+                                          "subject file every command takes as --muscle.")
+    s.add_argument("recording", metavar="REC.mat", help="decomposed HD-sEMG recording")
+    s.add_argument("--force", required=True, metavar="FORCE.csv", help="time_s,force_N (N)")
+    s.add_argument("--muscle", required=True, metavar="CFG", help="config, parameter file or preset name")
+    s.add_argument("-o", "--output", required=True, metavar="subject.toml")
+    s.add_argument("--plot", metavar="FIG.png", help="recorded vs calibrated force")
+    s.add_argument("--fit-gain", action="store_true",
+                   help="also fit the drive gain s (one contraction pins it poorly: default eq 2's gain)")
+    s.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    s.set_defaults(func=_cmd_calibrate_subject)
+
+
+# ----------------------------------------------------------------------------- predict-force
+
+def _cmd_predict_force(args) -> int:
+    from neuromech.reconstruction import predict_force
+
+    out = _check_out(args.output, "-o")
+    plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
+    _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
+    cal = _check_subject(args.muscle)
+    params, _ = _load_muscle(args.muscle)
+    rec = _recording(args.recording)
+    trains = _trains(rec)
+    duration = rec.duration_s if args.duration is None else args.duration
+    if not (np.isfinite(duration) and duration > 0):
+        raise InputError("--duration", f"{duration!r}", "> 0 s")
+    lo, hi = _span(trains)
+    if hi >= duration:
+        raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
+                         f"> {hi:g} s")
+    _check_pool(params, rec)
+    if cal is None:
+        print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
+              "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
+    _warn_short(trains, args.recording)
+    res, pool = predict_force(trains, params, duration)
+    res.to_csv(out)
+    if plot:
+        res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
+    print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
+          f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
+          f"-> {out}", file=sys.stderr)
+    return 0
+
+
+def register_predict_force(subparsers) -> None:
+    s = subparsers.add_parser("predict-force", help="predict the force of a contraction from its decomposed units",
+                              description="Reconstruct the whole pool from REC.mat's decomposed trains (never its "
+                                          "force) and simulate it: write the simulate columns (time_s, force_N, ...).")
+    s.add_argument("recording", metavar="REC.mat", help="decomposed HD-sEMG recording")
+    s.add_argument("--muscle", required=True, metavar="subject.toml", help="a subject file (or any config)")
+    s.add_argument("-o", "--output", required=True, metavar="force.csv")
+    s.add_argument("--plot", metavar="FIG.png")
+    s.add_argument("--duration", type=float, metavar="S", help="simulated time, s (default: the record's)")
+    s.set_defaults(func=_cmd_predict_force)
+
+
+# ----------------------------------------------------------------------------- validate-units
+
+LOO_COLUMNS = ("unit", "n_discharges", "nrmse_percent", "r2", "onset_error_s", "offset_error_s")
+
+
+def _cmd_validate_units(args) -> int:
+    from neuromech.reconstruction import leave_one_out
+    from neuromech.result import atomic_write_text
+
+    out = _check_out(args.output, "-o")
+    spikes_out = _check_out(args.spikes, "--spikes")
+    plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
+    _distinct({"-o": out, "--spikes": spikes_out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
+    if args.plateau_percent is not None and not (np.isfinite(args.plateau_percent) and 0 < args.plateau_percent <= 100):
+        raise InputError("--plateau-percent", f"{args.plateau_percent!r}", "(0, 100] % MVC")
+    _check_subject(args.muscle)
+    _load_muscle(args.muscle)          # checked: the same --muscle as the other commands
+    rec = _recording(args.recording)
+    w0, w1 = _parse_window(args.window)
+    if w0 not in (None, 0.0):
+        raise InputError("--window", f"starts at {w0:g} s", "0:T1 (the record from its start)")
+    t1 = rec.duration_s if w1 is None else w1
+    if not (t1 > 0 and t1 <= rec.duration_s + 1e-9):
+        raise InputError("--window", f"ends at {t1:g} s", f"(0, {rec.duration_s:g}] s")
+    trains = _trains(rec, t1)
+    if args.force:
+        ft, f = _force_csv(args.force, trains)
+    else:
+        ft, f = rec.time_s, rec.force
+    _warn_short(trains, args.recording)
+    loo = leave_one_out(trains, ft, f, t1, field_name=args.recording)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(LOO_COLUMNS)
+    for u, m in zip(loo.unit, loo.metrics):
+        w.writerow([int(u), m.n_discharges, f"{m.nrmse_percent:.6g}", f"{m.r2:.6g}", f"{m.onset_error_s:.6g}",
+                    f"{m.offset_error_s:.6g}"])
+    sb = io.StringIO()
+    ws = csv.writer(sb, lineterminator="\n")
+    ws.writerow(("unit", "time_s"))
+    for u, pred in zip(loo.unit, loo.predicted):
+        for t in pred:
+            ws.writerow((int(u), f"{t:.6f}"))
+    atomic_write_text(out, buf.getvalue())
+    atomic_write_text(spikes_out, sb.getvalue())
+    if plot:
+        loo_plot(loo, plot, title=f"leave-one-out: {Path(args.recording).name}")
+    s = loo.summary()
+    print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): median "
+          f"nRMSE {s['median_nrmse_percent']:.1f} %, mean r^2 {s['mean_r2']:.3f}, median onset error "
+          f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}", file=sys.stderr)
+    return 0
+
+
+def loo_plot(loo, path, title: str | None = None):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from neuromech.result import finish_figure
+
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for ax, name, label in zip(axes, ("nrmse_percent", "r2", "onset_error_s"),
+                               ("nRMSE (%)", "r$^2$", "onset error (s)")):
+        v = loo.column(name)
+        ax.bar(np.arange(v.size) + 1, v, color="C0")
+        ax.axhline(np.nanmedian(v) if name != "r2" else np.nanmean(v), color="C3", lw=1)
+        ax.set_xlabel("unit (file order)")
+        ax.set_ylabel(label)
+    fig.suptitle(title or "leave-one-out")
+    return finish_figure(fig, path)
+
+
+def register_validate_units(subparsers) -> None:
+    s = subparsers.add_parser("validate-units", help="leave-one-out validation of the pool reconstruction",
+                              description="For each decomposed unit, predict its discharges from the force and the "
+                                          "other units (Caillet et al. 2022's validation); write loo.csv and the "
+                                          "predicted trains.")
+    s.add_argument("recording", metavar="REC.mat", help="decomposed HD-sEMG recording")
+    s.add_argument("--muscle", required=True, metavar="CFG", help="config, parameter or subject file, or preset name")
+    s.add_argument("-o", "--output", required=True, metavar="loo.csv")
+    s.add_argument("--spikes", required=True, metavar="loo_spikes.csv", help="predicted trains: unit,time_s")
+    s.add_argument("--force", metavar="FORCE.csv", help="time_s,force_N instead of the .mat's ref_signal")
+    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force (not needed)")
+    s.add_argument("--plateau-percent", type=float, help="nominal plateau, %% MVC (not needed)")
+    s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s (e.g. 0:36 for GM_30)")
+    s.add_argument("--plot", metavar="FIG.png", help="per-unit metrics")
+    s.set_defaults(func=_cmd_validate_units)

@@ -1,0 +1,468 @@
+"""Whole-pool reconstruction from decomposed motor units (issue 12).
+
+A decomposed HD-sEMG recording gives the discharge times of 20-80 units out of a pool of ~400. The
+muscle's force is made by all of them, so the units that were not decomposed must be given trains.
+This module builds them from the decomposed trains alone (never the force):
+
+1. **Common drive** ``D(t)`` (Hz scale) from the decomposed units' smoothed discharge rates
+   ``r_k(t)`` (:func:`neuromech.metrics.smoothed_rate`, 400 ms Hann). Each active unit is read as
+   eq 2 with one common gain, ``r_k(t) = D(t) - c_k``: a unit's rate follows the common drive,
+   offset by its own constant ``c_k`` (onion skin: later units fire slower). ``D`` and ``c`` are
+   the least-squares fit of that model over every unit's active samples (alternating means, a
+   two-way layout with missing cells), gauge ``mean_k c_k = 0``. This is the "common drive" of De
+   Luca & Erim (1994) estimated with per-unit offsets instead of Caillet et al. 2022's filtered
+   cumulative spike train, which depends on how many units happen to be decomposed.
+2. **Thresholds on the drive scale.** Unit k's recruitment threshold is ``theta_k = D(t_first,k)``
+   (made monotone in first-discharge time), its derecruitment threshold ``D(t_last,k)``. Two lines fitted over the decomposed units carry
+   what the recorded units say about the others: the offset ``c(theta) = c0 + c1 theta`` and the
+   derecruitment threshold ``theta_d(theta)`` (hysteresis).
+3. **The pool.** Pool unit i (eq 1's ``RTE_i``, % MVC) gets the drive threshold
+   ``theta_i = A + d0 + s RTE_i``: ``A`` is the mean of the three lowest decomposed thresholds
+   (:func:`drive_anchor`: the drive's zero is arbitrary, its lowest recruits are not); ``d0`` (Hz,
+   where the pool's first unit starts relative to them) and ``s`` (Hz per % MVC, eq 2's gain) are
+   subject parameters (``[reconstruction]``: fitted by ``neuromech calibrate-subject``;
+   uncalibrated, ``d0 = 0`` and ``s`` is eq 2's gain of unit 1, ``(PFR_1 - Fr_min) / 100 %``). Each decomposed unit takes the free pool position whose
+   ``theta_i`` is nearest its own (placed in order of threshold) and keeps its recorded train.
+4. **Trains of the others**: a unit is recruited when ``D(t) >= theta_i`` and derecruited when
+   ``D(t) < theta_d(theta_i)``; while recruited it fires at ``max(D(t) - c(theta_i), min_rate)``
+   capped at eq 2's ``PFR_i``, its discharges where the integral of the rate crosses a whole number
+   (deterministic; the first at recruitment).
+
+Times in s, rates in Hz; arrays over units are in pool order unless stated.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from .anatomy import Muscle
+from .errors import InputError
+from .metrics import smoothed_rate
+from .parameters import Parameters
+from .recruitment import peak_rates, thresholds
+from .spikes import SpikeTrains
+
+__all__ = ["GRID_DT_S", "MIN_DISCHARGES", "CommonDrive", "common_drive", "RateLaw", "rate_law",
+           "PoolReconstruction", "reconstruct_pool", "train_from_rate", "unit_train",
+           "reconstruction_settings", "LeaveOneOut", "leave_one_out", "recording_trains", "predict_force"]
+
+#: Time step of the drive estimate's grid, s (the Hann window is 400 ms: 10 ms resolves it).
+GRID_DT_S = 0.01
+#: A decomposed unit with fewer discharges has no rate to read: it is skipped with a warning.
+MIN_DISCHARGES = 3
+#: Samples within this time of a unit's first/last discharge are left out of the drive fit: the
+#: 400 ms window smears the rate there (s).
+EDGE_S = 0.2
+#: Alternating-means iterations of the drive fit (converged to < 1e-6 Hz by 30 on the records).
+ALS_ITERATIONS = 40
+#: Before the first and after the last decomposed discharge the drive is extrapolated over this
+#: long (s), falling at least this fast (Hz/s); beyond, nothing fires. 3 s rather than 1 s: the
+#: pool's smallest units start before the first decomposed one (calibrated on TA_35_H, predicting
+#: TA_35_D: force NRMSE 9.0 vs 11.0 %; the other three pairs unchanged within 0.1 %).
+FALL_S = 3.0
+MIN_FALL_HZ_PER_S = 2.0
+#: Defaults of the ``[reconstruction]`` parameters the presets leave out.
+DEFAULT_MIN_RATE_HZ = 3.0
+
+
+def reconstruction_settings(params: Parameters) -> dict:
+    """The ``[reconstruction]`` parameters with defaults: ``drive_offset_Hz`` (d0, default 0: the
+    lowest decomposed units at the pool's first threshold), ``drive_gain_Hz_per_percent`` (s,
+    default eq 2's gain of unit 1), ``min_rate_Hz`` (default :data:`DEFAULT_MIN_RATE_HZ`)."""
+    r = dict(params.get("reconstruction", {}))
+    v = params["voluntary"]
+    if r.get("drive_gain_Hz_per_percent") is None:   # eq 2's g_1 with RTE_1 ~ 0
+        r["drive_gain_Hz_per_percent"] = (v["PFR_1_Hz"] - v["Fr_min_Hz"]) / 100.0
+    r.setdefault("drive_offset_Hz", 0.0)
+    r.setdefault("min_rate_Hz", DEFAULT_MIN_RATE_HZ)
+    return r
+
+
+# ----------------------------------------------------------------------------- the common drive
+
+@dataclass(frozen=True)
+class CommonDrive:
+    """The common drive fitted to decomposed units.
+
+    ``time_s`` (T,), ``drive_Hz`` (T,): D(t), extrapolated linearly (over 1 s) before the first and
+    after the last active sample, interpolated across gaps. Per decomposed unit (m,), in the order
+    given: ``offset_Hz`` c_k, ``recruit_Hz`` theta_k (the values D(first discharge), handed out in
+    order of first discharge, so that a later recruit never has a lower threshold), ``derecruit_Hz``
+    D(last discharge), ``first_s``, ``last_s``. ``rates_Hz`` (m, T): the smoothed rates fitted.
+    """
+
+    time_s: np.ndarray
+    drive_Hz: np.ndarray
+    offset_Hz: np.ndarray
+    recruit_Hz: np.ndarray
+    derecruit_Hz: np.ndarray
+    first_s: np.ndarray
+    last_s: np.ndarray
+    rates_Hz: np.ndarray = field(repr=False)
+
+    def __call__(self, t) -> np.ndarray:
+        return np.interp(t, self.time_s, self.drive_Hz)
+
+
+def _fill(t: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """NaN samples of ``d`` filled: interior gaps linearly; before the first and after the last
+    data the drive falls away from the data linearly over :data:`FALL_S` (at least at the slope
+    of the data's first/last second), and is silent (-inf) beyond: at rest nothing fires."""
+    ok = np.isfinite(d)
+    if not ok.any():
+        raise InputError("spike trains", "no unit fires steadily enough to read a drive",
+                         f">= 1 unit with >= {MIN_DISCHARGES} discharges")
+    i0, i1 = int(np.argmax(ok)), int(ok.size - 1 - np.argmax(ok[::-1]))
+    out = d.copy()
+    inner = np.arange(i0, i1 + 1)
+    out[inner] = np.interp(t[inner], t[ok], d[ok])
+    dt = t[1] - t[0] if t.size > 1 else GRID_DT_S
+    n1 = max(1, int(round(1.0 / dt)))
+    lead = max(MIN_FALL_HZ_PER_S, (out[min(i0 + n1, i1)] - out[i0]) / max(t[min(i0 + n1, i1)] - t[i0], dt))
+    trail = max(MIN_FALL_HZ_PER_S, (out[max(i1 - n1, i0)] - out[i1]) / max(t[i1] - t[max(i1 - n1, i0)], dt))
+    before, after = t[:i0], t[i1 + 1:]
+    out[:i0] = np.where(t[i0] - before <= FALL_S, out[i0] - lead * (t[i0] - before), -np.inf)
+    out[i1 + 1:] = np.where(after - t[i1] <= FALL_S, out[i1] - trail * (after - t[i1]), -np.inf)
+    return out
+
+
+def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = GRID_DT_S) -> CommonDrive:
+    """Fit ``r_k(t) = D(t) - c_k`` to the trains (each sorted times in s, >= MIN_DISCHARGES)."""
+    t = np.arange(0.0, float(duration_s), dt_s)
+    if len(trains) < 1:
+        raise InputError("spike trains", "no decomposed unit", ">= 1 unit")
+    R = np.array([smoothed_rate(tr, t) for tr in trains])
+    first = np.array([tr[0] for tr in trains])
+    last = np.array([tr[-1] for tr in trains])
+    act = (t[None, :] > first[:, None] + EDGE_S) & (t[None, :] < last[:, None] - EDGE_S) & (R > 0)
+    for k in np.flatnonzero(~act.any(axis=1)):   # a short train: use all its firing samples
+        act[k] = R[k] > 0
+    m = R.shape[0]
+    c = np.zeros(m)
+    n_act = act.sum(axis=0)
+    n_unit = np.maximum(act.sum(axis=1), 1)
+    D = np.full(t.size, np.nan)
+    for _ in range(ALS_ITERATIONS):
+        D = np.where(n_act > 0, ((R + c[:, None]) * act).sum(axis=0) / np.maximum(n_act, 1), np.nan)
+        Dz = np.nan_to_num(D)
+        c = ((Dz[None, :] - R) * act).sum(axis=1) / n_unit
+        c -= c.mean()                         # gauge: the drive is the units' mean virtual rate
+    D = _fill(t, np.where(n_act > 0, ((R + c[:, None]) * act).sum(axis=0) / np.maximum(n_act, 1), np.nan))
+    # thresholds in recruitment order: the drive read at a first discharge wobbles by ~1 Hz while few
+    # units fire, which would place a later recruit below an earlier one; the values are kept and
+    # handed out in order of first discharge (ties: file order)
+    raw = np.interp(first, t, D)
+    theta = np.empty(m)
+    theta[np.argsort(first, kind="stable")] = np.sort(raw)
+    return CommonDrive(t, D, c, theta, np.interp(last, t, D), first, last, R)
+
+
+# ----------------------------------------------------------------------------- the rate law
+
+@dataclass(frozen=True)
+class RateLaw:
+    """What the decomposed units say about any unit with drive threshold theta (Hz scale):
+    offset ``c(theta) = c0 + c1 theta`` and derecruitment threshold ``theta_d = d0 + d1 theta``,
+    both with theta held inside the decomposed units' range ``[lo, hi]`` (a line fitted to 20-30
+    units is not extrapolated to the pool's ends); rates floored at ``min_rate_Hz``."""
+
+    c0: float
+    c1: float
+    d0: float
+    d1: float
+    min_rate_Hz: float
+    lo: float = -math.inf
+    hi: float = math.inf
+
+    def offset(self, theta):
+        th = np.asarray(theta, dtype=float)
+        return self.c0 + self.c1 * np.clip(th, self.lo, self.hi) + (th - np.clip(th, self.lo, self.hi)) * _OUT_SLOPE
+
+    def derecruit(self, theta):
+        th = np.asarray(theta, dtype=float)
+        inside = np.clip(th, self.lo, self.hi)
+        # outside the range: the hysteresis (theta - theta_d) of the nearest end
+        return np.minimum(self.d0 + self.d1 * inside + (th - inside), th)   # never above recruitment
+
+
+#: Slope of the offset line beyond the decomposed range: 1 keeps the recruitment rate
+#: ``theta - c(theta)`` of the nearest decomposed end.
+_OUT_SLOPE = 1.0
+
+
+def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """Least-squares ``y = a + b x``; one point (or no spread): slope 1 through it (offset)."""
+    if x.size >= 2 and np.ptp(x) > 1e-9:
+        b, a = np.polyfit(x, y, 1)
+        return float(a), float(b)
+    return float(np.mean(y - x)), 1.0
+
+
+def rate_law(drive: CommonDrive, min_rate_Hz: float = DEFAULT_MIN_RATE_HZ) -> RateLaw:
+    """The offset and derecruitment lines over the decomposed units (fitted slopes, held inside
+    their threshold range; cross-validated against unit slopes, i.e. one recruitment rate and one
+    hysteresis for all: leave-one-out median nRMSE 11.2 vs 13.8 % on TA_35_H, docs/real-data.md)."""
+    th = drive.recruit_Hz
+    c0, c1 = _line(th, drive.offset_Hz)
+    d0, d1 = _line(th, drive.derecruit_Hz)
+    return RateLaw(c0, c1, d0, d1, float(min_rate_Hz), float(th.min()), float(th.max()))
+
+
+def train_from_rate(time_s: np.ndarray, rate_Hz: np.ndarray, active: np.ndarray,
+                    onset_s: np.ndarray | None = None) -> np.ndarray:
+    """Discharge times where the integral of ``rate_Hz`` over the active samples crosses a whole
+    number, the first at the start of each active stretch (s). ``time_s``, ``rate_Hz``, ``active``:
+    shape (T,), uniform time. ``onset_s`` (T,), optional: the exact start of a stretch beginning at
+    each sample (a threshold crossing between two samples), so that the train moves continuously
+    with the threshold."""
+    if not active.any():
+        return np.empty(0)
+    dt = time_s[1] - time_s[0]
+    out = []
+    a = active.astype(np.int8)
+    starts = np.flatnonzero(np.diff(np.concatenate([[0], a])) == 1)
+    stops = np.flatnonzero(np.diff(np.concatenate([a, [0]])) == -1)
+    for s, e in zip(starts, stops):
+        t_on = float(onset_s[s]) if onset_s is not None else float(time_s[s])
+        # phase at each sample's end: the first sample counts from the onset instant
+        w = np.full(e - s + 1, dt)
+        w[0] = max(time_s[s] + dt - t_on, 0.0)
+        ph_end = np.cumsum(rate_Hz[s:e + 1] * w)
+        ph_start = np.concatenate([[0.0], ph_end[:-1]])
+        k_end = np.floor(ph_end - 1e-12).astype(np.int64)
+        k_start = np.floor(ph_start - 1e-12).astype(np.int64)
+        cross = np.flatnonzero(k_end > k_start)
+        # the crossing instant inside the sample (phase linear in time there)
+        frac = (k_end[cross] - ph_start[cross]) / np.maximum(ph_end[cross] - ph_start[cross], 1e-300)
+        seg0 = np.where(cross == 0, t_on, time_s[s + cross])
+        seg_len = np.where(cross == 0, w[0], dt)
+        tc = seg0 + np.clip(frac, 0.0, 1.0) * seg_len
+        out.append(np.concatenate([[t_on], tc[tc > t_on]]))
+    return np.concatenate(out)
+
+
+def unit_train(drive: CommonDrive, law: RateLaw, theta_Hz: float, peak_rate_Hz: float = math.inf) -> np.ndarray:
+    """Discharge times of a unit with drive threshold ``theta_Hz`` under the common drive (s):
+    recruited at ``D >= theta``, derecruited at ``D < theta_d(theta)``."""
+    D = drive.drive_Hz
+    up, down = D >= theta_Hz, D < float(law.derecruit(theta_Hz))
+    # hysteresis: on at an up-crossing, off at the next down-crossing
+    state = np.zeros(D.size, dtype=bool)
+    ev = np.where(up, 1, np.where(down, -1, 0))
+    nz = np.flatnonzero(ev)
+    if nz.size:
+        fill = np.zeros(D.size, dtype=np.int8)
+        fill[nz] = ev[nz]
+        idx = np.maximum.accumulate(np.where(fill != 0, np.arange(D.size), 0))
+        held = fill[idx]
+        state = (held == 1) & (np.arange(D.size) >= nz[0])
+    rate = np.clip(D - float(law.offset(theta_Hz)), law.min_rate_Hz, peak_rate_Hz)
+    # recruitment instants between samples: where D crosses theta (linear in between)
+    t = drive.time_s
+    prev = np.concatenate([[D[0]], D[:-1]])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(np.isfinite(prev) & (D > prev), (theta_Hz - prev) / (D - prev), 1.0)
+    onset = t - (1.0 - np.clip(np.nan_to_num(frac, nan=1.0), 0.0, 1.0)) * (t[1] - t[0])
+    onset[0] = t[0]
+    return train_from_rate(t, rate, state, onset)
+
+
+# ----------------------------------------------------------------------------- the whole pool
+
+@dataclass(frozen=True)
+class PoolReconstruction:
+    """A reconstructed pool: ``spikes`` (every pool unit; decomposed units keep their recorded
+    trains), ``decomposed_position`` (m,): the 0-based pool unit of each decomposed unit used (file
+    order), ``used`` (m,) indices into the recording's units (units with too few discharges are
+    left out), ``theta_Hz`` (N,): every pool unit's drive threshold, the ``drive`` and ``law``;
+    ``anchor_Hz``, ``drive_offset_Hz`` and ``drive_gain_Hz_per_percent``: A, d0 and s."""
+
+    spikes: SpikeTrains
+    decomposed_position: np.ndarray
+    used: np.ndarray
+    theta_Hz: np.ndarray
+    drive: CommonDrive
+    law: RateLaw
+    drive_offset_Hz: float
+    drive_gain_Hz_per_percent: float
+    anchor_Hz: float = 0.0
+    warnings: tuple = ()
+
+    @property
+    def decomposed(self) -> np.ndarray:
+        """Boolean mask over the pool: True at the decomposed units."""
+        m = np.zeros(self.spikes.n_units, dtype=bool)
+        m[self.decomposed_position] = True
+        return m
+
+
+def _usable(trains: Sequence[np.ndarray], field_name: str) -> tuple[list[np.ndarray], np.ndarray, list[str]]:
+    keep, warn = [], []
+    for j, tr in enumerate(trains):
+        if np.asarray(tr).size >= MIN_DISCHARGES:
+            keep.append(j)
+        else:
+            warn.append(f"{field_name}: unit {j + 1} has {np.asarray(tr).size} discharge(s), fewer than "
+                        f"{MIN_DISCHARGES}: skipped")
+    if not keep:
+        raise InputError(field_name, f"no unit has >= {MIN_DISCHARGES} discharges", f">= 1 such unit")
+    return [np.asarray(trains[j], dtype=float) for j in keep], np.array(keep, dtype=np.int64), warn
+
+
+#: How many of the lowest decomposed drive thresholds the pool is anchored to.
+ANCHOR_UNITS = 3
+
+
+def drive_anchor(drive: CommonDrive) -> float:
+    """The drive level the pool's thresholds are placed from (Hz): the mean of the
+    :data:`ANCHOR_UNITS` lowest decomposed thresholds. The drive's own zero is arbitrary (its gauge
+    follows the decomposed units' mix); relative to its lowest recruits it is not. Chosen by
+    cross-validation over unit subsets against the gauge itself, the mean threshold and the lowest
+    one (force NRMSE over four calibrate/predict pairs 9.6 % against 17.2, 12.3 and 12.7 %,
+    docs/real-data.md); anchors that follow the plateau were more stable still but would erase
+    the contraction's level, which is what a prediction at another force level needs."""
+    th = np.sort(drive.recruit_Hz)
+    return float(th[:ANCHOR_UNITS].mean())
+
+
+def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Parameters, duration_s: float,
+                     field_name: str = "spike trains") -> PoolReconstruction:
+    """The whole pool's trains from decomposed ones (module docstring). ``trains``: one sorted
+    array of discharge times (s) per decomposed unit, any order (a recording's file order);
+    ``duration_s``: the record's length (s)."""
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+        raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
+    used_trains, used, warn = _usable(trains, field_name)
+    n = muscle.n_units
+    if len(trains) > n:
+        raise InputError("anatomy.n_units", f"a pool of {n} units is smaller than the {len(trains)} "
+                         "decomposed units", f">= {len(trains)}")
+    st = reconstruction_settings(params)
+    drive = common_drive(used_trains, duration_s)
+    law = rate_law(drive, st["min_rate_Hz"])
+    v = params["voluntary"]
+    rte = thresholds(n, v["a"], v["RR_percent"])
+    pfr = peak_rates(rte, v["PFR_1_Hz"], v["PFRD_Hz"])
+    s = float(st["drive_gain_Hz_per_percent"])
+    anchor = drive_anchor(drive)
+    d0 = anchor + float(st["drive_offset_Hz"])
+    theta = d0 + s * rte
+    # decomposed units, in order of threshold, each to the nearest free pool threshold above the
+    # previous one's (the order of recruitment is kept)
+    free = np.ones(n, dtype=bool)
+    pos = np.empty(used.size, dtype=np.int64)
+    order = np.argsort(drive.recruit_Hz, kind="stable")
+    for r, k in enumerate(order):
+        cand = np.flatnonzero(free)
+        # leave room above for the units still to place
+        cand = cand[(cand > (pos[order[r - 1]] if r else -1)) & (cand <= n - (order.size - r))]
+        i = int(cand[np.argmin(np.abs(theta[cand] - drive.recruit_Hz[k]))])
+        free[i] = False
+        pos[k] = i
+    out: list[np.ndarray] = [np.empty(0)] * n
+    for k, i in enumerate(pos):
+        out[i] = used_trains[k]
+    top = float(np.max(drive.drive_Hz))
+    for i in np.flatnonzero(free):
+        if theta[i] <= top:
+            out[i] = unit_train(drive, law, float(theta[i]), float(pfr[i]))
+    spikes = SpikeTrains.from_lists(out, n_units=n, field=field_name)
+    return PoolReconstruction(spikes, pos, used, theta, drive, law, d0 - anchor, s, anchor, tuple(warn))
+
+
+# ----------------------------------------------------------------------------- leave-one-out
+
+@dataclass(frozen=True)
+class LeaveOneOut:
+    """Caillet et al. 2022's validation: each decomposed unit's train predicted from the others.
+
+    ``unit`` (m,): the unit's position in the recording (counted from 1); ``predicted``: the
+    predicted discharge times of each (s); ``metrics``: a :class:`neuromech.metrics.UnitMatch` per
+    unit; ``skipped``: units left out (too few discharges), counted from 1.
+    """
+
+    unit: np.ndarray
+    predicted: tuple
+    metrics: tuple
+    skipped: tuple = ()
+    warnings: tuple = ()
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([getattr(m, name) for m in self.metrics], dtype=float)
+
+    def summary(self) -> dict:
+        on = self.column("onset_error_s")
+        return {"n_units": int(self.unit.size),
+                "median_nrmse_percent": float(np.median(self.column("nrmse_percent"))),
+                "mean_nrmse_percent": float(np.mean(self.column("nrmse_percent"))),
+                "mean_r2": float(np.mean(self.column("r2"))),
+                "median_onset_error_s": float(np.nanmedian(on)) if np.isfinite(on).any() else math.nan,
+                "median_offset_error_s": float(np.nanmedian(self.column("offset_error_s")))
+                if np.isfinite(self.column("offset_error_s")).any() else math.nan}
+
+
+def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force: np.ndarray,
+                  duration_s: float, metric_dt_s: float | None = None,
+                  field_name: str = "spike trains") -> LeaveOneOut:
+    """Predict every decomposed unit j from the force and the other units (Caillet et al. 2022).
+
+    From the others: the common drive, the rate law (offset and derecruitment lines) and the line
+    from force recruitment threshold to drive threshold. From unit j itself only its force
+    recruitment threshold, the force at its first discharge (as Caillet 2022 locate the test unit
+    in the pool); its drive threshold is read off the others' line (clipped to their highest), and
+    its train follows the rate law (:func:`unit_train`). The force may be in any unit (the lines
+    are affine in it). Needs >= 3 usable units.
+    """
+    from .metrics import discharge_rate_grid, unit_match, RATE_GRID_DT_S
+
+    used_trains, used, warn = _usable(trains, field_name)
+    if used.size < 3:
+        raise InputError(field_name, f"{used.size} unit(s) with >= {MIN_DISCHARGES} discharges",
+                         ">= 3 units (each is predicted from the others)")
+    ft = np.asarray(force_time_s, dtype=float)
+    f = np.asarray(force, dtype=float)
+    grid = discharge_rate_grid(duration_s, metric_dt_s or RATE_GRID_DT_S)
+    f_rec = np.array([np.interp(tr[0], ft, f) for tr in used_trains])
+    preds, mets = [], []
+    for j in range(used.size):
+        others = [used_trains[k] for k in range(used.size) if k != j]
+        drive = common_drive(others, duration_s)
+        law = rate_law(drive)
+        a, b = _line(np.delete(f_rec, j), drive.recruit_Hz)
+        theta = min(a + b * f_rec[j], float(drive.recruit_Hz.max()))
+        pred = unit_train(drive, law, theta)
+        preds.append(pred)
+        mets.append(unit_match(used_trains[j], pred, grid))
+    skipped = tuple(int(j) + 1 for j in range(len(trains)) if j not in set(used.tolist()))
+    return LeaveOneOut(used + 1, tuple(preds), tuple(mets), skipped, tuple(warn))
+
+
+# ----------------------------------------------------------------------------- force prediction
+
+def recording_trains(recording) -> list[np.ndarray]:
+    """The discharge times (s) of a :class:`~neuromech.loaders.DecomposedRecording`'s units, in the
+    file's order (unit j of MUPulses first)."""
+    return [recording.spikes.unit(int(recording.pool_index[j])) for j in range(recording.n_decomposed)]
+
+
+def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: float,
+                  dt_s: float | None = None, output_dt_s: float = 1e-3, per_unit: bool = False,
+                  field_name: str = "spike trains"):
+    """The force of a contraction from its decomposed trains alone: the reconstructed pool
+    (:func:`reconstruct_pool`), then the forward model (:func:`neuromech.simulate.simulate`).
+    Returns ``(Result, PoolReconstruction)``; the result's columns are those of ``simulate``."""
+    from .simulate import check_stability, simulate
+
+    dt = float(params["simulation"]["dt_s"]) if dt_s is None else float(dt_s)
+    muscle = Muscle.from_parameters(params)
+    check_stability(params, muscle, dt)
+    pool = reconstruct_pool(trains, muscle, params, duration_s, field_name=field_name)
+    res = simulate(muscle, pool.spikes, params, duration_s, dt_s=dt, output_dt_s=output_dt_s,
+                   per_unit=per_unit)
+    res.info.update(pool="reconstructed", n_decomposed=int(pool.used.size),
+                    drive_offset_Hz=pool.drive_offset_Hz,
+                    drive_gain_Hz_per_percent=pool.drive_gain_Hz_per_percent)
+    return res, pool

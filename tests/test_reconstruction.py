@@ -1,0 +1,641 @@
+"""Whole-pool reconstruction, subject calibration, blind force prediction, leave-one-out (issue 12).
+
+Synthetic tests build a truth whose every unit is known: the ``tibialis_caillet`` pool cut to 100
+units, eq 1-2 under a 30 % MVC ramp-plateau-ramp (3 s / 3 s / 3 s after 0.5 s of rest, 10 s),
+the whole pool's force simulated, then 20 of its 65 firing units "decomposed" (spread over the
+recruitment range, shuffled into a file order that is not the threshold order). The reconstruction
+sees those 20 trains only. Real-data tests (``data`` marker) skip when ../shared/data is absent.
+
+Tolerances: each one states, in a comment, what the code measured when this file was written, and
+is set with margin above that (or, for the real data, at the issue's published Caillet 2022 values).
+"""
+from __future__ import annotations
+
+
+import numpy as np
+import pytest
+import scipy.io
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+import neuromech as nm
+from conftest import real_mat
+from neuromech import cli, metrics
+from neuromech import reconstruction as rc
+
+FS = 2048.0
+DUR = 10.0
+N_POOL = 100
+N_DEC = 20
+F_MAX_TRUE = 600.0          # tibialis_caillet's mechanics.F_max_N: the truth's
+
+
+# ----------------------------------------------------------------------------- the synthetic truth
+
+class Truth:
+    """A simulated full pool and a "decomposed" subset of it, in a shuffled file order."""
+
+    def __init__(self, isi_cv: float, seed: int = 0):
+        self.params = nm.load_preset("tibialis_caillet", {"anatomy.n_units": N_POOL, "voluntary.isi_cv": isi_cv})
+        self.muscle = nm.Muscle.from_parameters(self.params)
+        drive = nm.Drive.ramp_plateau_ramp(30.0, ramp_up_s=3.0, plateau_s=3.0, ramp_down_s=3.0, onset_s=0.5,
+                                           rest_after_s=0.5)
+        self.spikes = nm.voluntary_spike_trains(self.muscle, drive, self.params, DUR, seed=seed)
+        self.counts = self.spikes.counts()
+        self.result = nm.simulate(self.muscle, self.spikes, self.params, DUR, dt_s=5e-4, output_dt_s=1e-3)
+        firing = np.flatnonzero(self.counts >= 3)
+        spread = firing[np.linspace(0, firing.size - 1, N_DEC).round().astype(int)]
+        order = np.random.default_rng(seed + 1).permutation(N_DEC)
+        self.file_units = spread[order]                     # pool unit (0-based) of each file unit
+        self.trains = [self.spikes.unit(int(i)) for i in self.file_units]
+
+
+@pytest.fixture(scope="module")
+def truth() -> Truth:
+    """Regular trains (isi_cv = 0): recruitment order is exact, the rates follow eq 2 exactly."""
+    return Truth(0.0)
+
+
+@pytest.fixture(scope="module")
+def noisy_truth() -> Truth:
+    """Trains with an ISI jitter of a real recording (isi_cv = 0.2, the preset's value)."""
+    return Truth(0.2)
+
+
+@pytest.fixture(scope="module")
+def pool(truth):
+    return rc.reconstruct_pool(truth.trains, truth.muscle, truth.params, DUR)
+
+
+def save_mat(path, trains, duration_s=DUR, ref=None, **drop):
+    """A decomposed recording as DEMUSE writes it: MUPulses a 1 x m cell of 1-based sample indices."""
+    mp = np.empty((1, len(trains)), dtype=object)
+    for j, tr in enumerate(trains):
+        mp[0, j] = (np.round(np.asarray(tr) * FS) + 1.0).reshape(1, -1)
+    n = int(round(duration_s * FS))
+    data = {"fsamp": np.array([[FS]]), "MUPulses": mp,
+            "ref_signal": np.zeros((1, n)) if ref is None else np.asarray(ref).reshape(1, -1)}
+    for k in drop:
+        data.pop(k)
+    scipy.io.savemat(path, data)
+    return path
+
+
+def save_force(path, time_s, force_N, name="force_N"):
+    with open(path, "w") as f:
+        f.write(f"time_s,{name}\n")
+        for t, v in zip(time_s, force_N):
+            f.write(f"{t:.6f},{v:.6f}\n")
+    return path
+
+
+def small_cfg(path, n_units=N_POOL, extra=""):
+    path.write_text(f'preset = "tibialis_caillet"\n[parameters]\nanatomy = {{ n_units = {n_units} }}\n{extra}')
+    return path
+
+
+def param_file(path, n_units=N_POOL, F_max_N=300.0):
+    """tibialis_caillet as a parameter file (``presets --show``), cut to ``n_units``; F_max off."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert cli.main(["presets", "--show", "tibialis_caillet"]) == 0
+    text = buf.getvalue()
+    assert text.count("n_units = 400\n") == 1 and text.count("F_max_N = 600.0\n") == 1
+    path.write_text(text.replace("n_units = 400\n", f"n_units = {n_units}\n")
+                    .replace("F_max_N = 600.0\n", f"F_max_N = {F_max_N!r}\n"))
+    return path
+
+
+def run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_user_error(capsys, outputs, *argv) -> str:
+    """Exit 2, one stderr line ``neuromech: error: ...``, none of ``outputs`` written."""
+    code, _, err = run(capsys, *argv)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith("neuromech: error: "), err
+    assert "Traceback" not in err
+    for o in outputs:
+        assert not o.exists(), o
+        assert not list(o.parent.glob(".tmp-*"))
+    return lines[0]
+
+
+def read_csv(path):
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+# ----------------------------------------------------------------------------- 1. metrics
+
+def test_instantaneous_rate_of_a_regular_train():
+    train = 1.0 + 0.1 * np.arange(11)                      # 10 Hz from 1.0 to 2.0 s
+    g = np.arange(0.0, 3.0, 1e-3) + 5e-4                    # samples never on a discharge
+    r = metrics.instantaneous_rate(train, g)
+    inside = (g > 1.0) & (g < 2.0)
+    assert r[inside] == pytest.approx(10.0, rel=1e-9)
+    assert np.all(r[~inside] == 0.0)
+
+
+def test_an_isi_of_0_4_s_or_more_is_a_pause():
+    train = np.array([1.0, 1.1, 1.2, 1.7, 1.8, 2.19, 2.6])  # ISIs 0.1, 0.1, 0.5, 0.1, 0.39, 0.41
+    g = np.arange(0.0, 3.0, 1e-3) + 5e-4
+    r = metrics.instantaneous_rate(train, g)
+    assert np.all(r[(g > 1.2) & (g < 1.7)] == 0.0)          # 0.5 s: a pause
+    assert np.all(r[(g > 2.19) & (g < 2.6)] == 0.0)         # 0.41 s: a pause
+    assert r[(g > 1.7) & (g < 1.8)] == pytest.approx(10.0)
+    assert r[(g > 1.8) & (g < 2.19)] == pytest.approx(1 / 0.39)   # 0.39 s: still a rate
+    assert np.all(r[g > 2.6] == 0.0) and np.all(r[g < 1.0] == 0.0)
+
+
+def test_an_isi_of_exactly_0_4_s_is_a_pause():
+    train = np.array([0.5, 0.9])                            # 0.9 - 0.5 == 0.4 exactly in binary
+    assert 0.9 - 0.5 == 0.4
+    assert np.all(metrics.instantaneous_rate(train, np.arange(0.0, 1.0, 1e-3)) == 0.0)
+
+
+def test_unit_match_of_identical_and_shifted_trains():
+    train = 1.0 + 0.1 * np.arange(21)                       # 10 Hz, 1-3 s
+    grid = metrics.discharge_rate_grid(5.0)
+    same = metrics.unit_match(train, train, grid)
+    assert same.n_discharges == 21
+    assert same.nrmse_percent == pytest.approx(0.0, abs=1e-9)
+    assert same.r2 == pytest.approx(1.0, abs=1e-12)
+    assert same.onset_error_s == 0.0 and same.offset_error_s == 0.0
+    late = metrics.unit_match(train, train + 0.5, grid)
+    assert late.onset_error_s == pytest.approx(0.5) and late.offset_error_s == pytest.approx(0.5)
+    assert late.nrmse_percent > 10.0 and late.r2 < 0.9     # half a second off is not a match
+    early = metrics.unit_match(train, train - 0.5, grid)
+    assert early.onset_error_s == pytest.approx(-0.5)
+
+
+def test_smoothed_rate_of_a_long_regular_train_is_its_rate_in_the_middle():
+    train = 0.1 * np.arange(1, 50)                          # 10 Hz, 0.1-4.9 s
+    g = metrics.discharge_rate_grid(5.0)
+    s = metrics.smoothed_rate(train, g)
+    mid = (g > 0.5) & (g < 4.5)                              # > 200 ms (half the Hann window) from the ends
+    assert s[mid] == pytest.approx(10.0, rel=1e-3)
+
+
+# ----------------------------------------------------------------------------- 2. train_from_rate
+
+def test_train_from_a_constant_rate():
+    t = np.arange(0.0, 2.0, 1e-3)
+    tr = rc.train_from_rate(t, np.full(t.size, 10.0), np.ones(t.size, dtype=bool))
+    assert 19 <= tr.size <= 21
+    assert tr[0] == 0.0                                      # first discharge at the start of activity
+    assert np.diff(tr) == pytest.approx(0.1, abs=1.1e-3)     # one grid step
+    assert np.all((tr >= 0) & (tr < 2.0))
+
+
+def test_train_from_rate_fires_only_where_active():
+    t = np.arange(0.0, 3.0, 1e-3)
+    act = (t >= 0.5) & (t < 1.0) | (t >= 2.0) & (t < 2.5)
+    tr = rc.train_from_rate(t, np.full(t.size, 20.0), act)
+    assert np.all(((tr >= 0.5) & (tr < 1.0)) | ((tr >= 2.0) & (tr < 2.5)))
+    assert tr[0] == pytest.approx(0.5) and np.any(np.isclose(tr, 2.0))    # each stretch starts with a discharge
+    assert 18 <= tr.size <= 22                               # 2 x 0.5 s at 20 Hz
+    assert rc.train_from_rate(t, np.full(t.size, 20.0), np.zeros(t.size, dtype=bool)).size == 0
+
+
+# ----------------------------------------------------------------------------- 3. reconstruction
+
+def test_decomposed_units_keep_their_trains_at_increasing_positions(truth, pool):
+    assert pool.spikes.n_units == N_POOL
+    assert list(pool.used) == list(range(N_DEC)) and pool.warnings == ()
+    pos = pool.decomposed_position
+    assert np.unique(pos).size == N_DEC
+    for k, i in enumerate(pos):
+        np.testing.assert_array_equal(pool.spikes.unit(int(i)), truth.trains[k])
+    assert pool.decomposed.sum() == N_DEC and np.all(pool.decomposed[pos])
+    first = np.array([tr[0] for tr in truth.trains])
+    by_recruitment = pos[np.argsort(first)]
+    assert np.all(np.diff(by_recruitment) > 0), by_recruitment
+    # near their true pool positions: measured at most 4 units off (of 100), uncalibrated (the three
+    # lowest recruits' mean at the pool's first threshold puts the lowest ones a few units high)
+    assert np.max(np.abs(pos - truth.file_units)) <= 6, (pos, truth.file_units)
+
+
+def test_placement_follows_recruitment_order_with_isi_jitter(noisy_truth):
+    t = noisy_truth
+    pool = rc.reconstruct_pool(t.trains, t.muscle, t.params, DUR)
+    first = np.array([tr[0] for tr in t.trains])
+    by_recruitment = pool.decomposed_position[np.argsort(first)]
+    assert np.all(np.diff(by_recruitment) > 0), by_recruitment
+
+
+def test_placement_roughly_follows_recruitment_order_with_isi_jitter(noisy_truth):
+    """With jitter the thresholds read at first discharges wobble, but the rank order is kept."""
+    from scipy.stats import spearmanr
+
+    t = noisy_truth
+    pool = rc.reconstruct_pool(t.trains, t.muscle, t.params, DUR)
+    first = np.array([tr[0] for tr in t.trains])
+    assert spearmanr(first, pool.decomposed_position)[0] > 0.9
+    for k, i in enumerate(pool.decomposed_position):
+        np.testing.assert_array_equal(pool.spikes.unit(int(i)), t.trains[k])
+
+
+def test_reconstruction_fires_as_many_units_as_the_truth(truth, pool):
+    n_true = int(np.sum(truth.counts > 0))
+    n_rec = int(np.sum(pool.spikes.counts() > 0))
+    # measured 66 firing vs 65 in the truth; allowed within a factor 1.25 either way
+    assert n_true / 1.25 <= n_rec <= 1.25 * n_true, (n_rec, n_true)
+
+
+def test_reconstructed_units_start_and_stop_with_the_true_ones(truth, pool):
+    grid = metrics.discharge_rate_grid(DUR)
+    ms = [metrics.unit_match(truth.spikes.unit(i), pool.spikes.unit(i), grid)
+          for i in range(N_POOL) if not pool.decomposed[i] and truth.counts[i] >= 3]
+    on = np.array([m.onset_error_s for m in ms])
+    off = np.array([m.offset_error_s for m in ms])
+    assert np.all(np.isfinite(on))                          # every truly firing unit fires
+    # measured: onset error median +0.025 s, at most 0.036 s; offset error median +0.096 s, at most
+    # 0.21 s. Bounds: the issue's 0.25 s aim (median) and twice it for any unit
+    assert abs(np.median(on)) < 0.1 and np.max(np.abs(on)) < 0.25, on
+    assert abs(np.median(off)) < 0.25 and np.max(np.abs(off)) < 0.5, off
+    # the pool is silent at rest: measured first discharge 0.513 s (truth 0.5 s), last 9.55 s (truth 9.48 s)
+    first = min(pool.spikes.unit(i)[0] for i in range(N_POOL) if pool.spikes.unit(i).size)
+    assert first >= 0.5 - 0.25 and pool.spikes.last_time() <= truth.spikes.last_time() + 0.5
+
+
+def test_reconstructed_units_fire_like_the_true_ones(truth, pool):
+    grid = metrics.discharge_rate_grid(DUR)
+    e, r2 = [], []
+    for i in range(N_POOL):
+        if pool.decomposed[i] or truth.counts[i] < 3:
+            continue
+        m = metrics.unit_match(truth.spikes.unit(i), pool.spikes.unit(i), grid)
+        e.append(m.nrmse_percent)
+        r2.append(m.r2)
+    assert len(e) == int(np.sum(truth.counts >= 3)) - N_DEC           # 45 undecomposed firing units
+    # measured: median nRMSE 4.0 % (max 7.3 %), mean r^2 0.990 over the 45 undecomposed units. 8 % is
+    # twice that and below the issue's 10 % aim for real units (which carry their own ISI noise)
+    assert np.median(e) < 8.0, np.median(e)
+    assert np.mean(r2) > 0.95, np.mean(r2)
+
+
+def test_reconstructed_units_with_isi_jitter(noisy_truth):
+    t = noisy_truth
+    pool = rc.reconstruct_pool(t.trains, t.muscle, t.params, DUR)
+    grid = metrics.discharge_rate_grid(DUR)
+    e = [metrics.unit_match(t.spikes.unit(i), pool.spikes.unit(i), grid).nrmse_percent
+         for i in range(N_POOL) if not pool.decomposed[i] and t.counts[i] >= 3]
+    # measured median 7.9 % (seeds 0-2: 7.9-11.2 %); the true trains' own jitter is in it (the
+    # reconstruction is deterministic); bound 14 %, the issue's Caillet 2022 level
+    assert np.median(e) < 14.0, np.median(e)
+    n_true, n_rec = int(np.sum(t.counts > 0)), int(np.sum(pool.spikes.counts() > 0))
+    assert n_true / 1.25 <= n_rec <= 1.25 * n_true        # measured 70 vs 65
+
+
+def test_predicted_force_follows_the_true_force(truth):
+    f_true = truth.result.force_N
+    p0 = truth.params.override({"mechanics.F_max_N": 300.0})
+    res, pool = rc.predict_force(truth.trains, p0, DUR, dt_s=5e-4)
+    assert res.time_s.shape == truth.result.time_s.shape
+    assert pool.used.size == N_DEC and res.info["pool"] == "reconstructed"
+    r = np.corrcoef(f_true, res.force_N)[0, 1]
+    assert r > 0.95, r                                        # measured 0.999
+    # calibrate F_max only (the force scales with it): one least-squares factor, then rerun
+    scale = float(np.dot(f_true, res.force_N) / np.dot(res.force_N, res.force_N))
+    p1 = p0.override({"mechanics.F_max_N": 300.0 * scale})
+    res1, _ = rc.predict_force(truth.trains, p1, DUR, dt_s=5e-4)
+    e = metrics.nrmse(f_true, res1.force_N)
+    # measured 1.4 %; bound 5 % (the issue's target for real data is 8 %)
+    assert e < 0.05, e
+    assert 300.0 * scale == pytest.approx(F_MAX_TRUE, rel=0.15)   # measured 1.0 x the truth's
+
+
+def test_calibrate_subject_on_the_true_force(truth):
+    from estimation.subject import FIT_NAMES, calibrate_subject
+
+    p0 = truth.params.override({"mechanics.F_max_N": 300.0})
+    cal = calibrate_subject(truth.trains, truth.result.time_s, truth.result.force_N, p0, DUR)
+    assert cal.status > 0
+    # measured: fit NRMSE 1.3 %, F_max 598 N (truth 600 N) from a start at 300 N
+    assert cal.nrmse < 0.05, cal.nrmse
+    assert cal.estimates["mechanics.F_max_N"] == pytest.approx(F_MAX_TRUE, rel=0.15)
+    for k in FIT_NAMES[:2]:        # the gain is fitted only on request (fit_gain)
+        lo, hi = cal.intervals[k]
+        assert lo <= cal.estimates[k] <= hi, k
+        assert cal.params[k.split(".")[0]][k.split(".")[1]] == cal.estimates[k]
+    res, _ = rc.predict_force(truth.trains, cal.params, DUR, dt_s=5e-4)
+    assert metrics.nrmse(truth.result.force_N, res.force_N) < 0.05
+
+
+# ----------------------------------------------------------------------------- 4. leave-one-out
+
+@pytest.fixture(scope="module")
+def loo(truth):
+    return rc.leave_one_out(truth.trains, truth.result.time_s, truth.result.force_N, DUR)
+
+
+def test_leave_one_out_on_the_synthetic_subset(loo):
+    assert list(loo.unit) == list(range(1, N_DEC + 1))
+    assert len(loo.metrics) == len(loo.predicted) == N_DEC
+    assert loo.skipped == () and loo.warnings == ()
+    s = loo.summary()
+    assert {"n_units", "median_nrmse_percent", "mean_r2", "median_onset_error_s",
+            "median_offset_error_s"} <= set(s)
+    assert s["n_units"] == N_DEC
+    assert s["median_nrmse_percent"] == pytest.approx(np.median(loo.column("nrmse_percent")))
+    # measured: median nRMSE 4.3 %, mean r^2 0.981, median onset error -0.001 s
+    assert s["median_nrmse_percent"] < 8.0, s
+    assert s["mean_r2"] > 0.9, s
+    assert abs(s["median_onset_error_s"]) < 0.1, s
+    assert all(p.size > 0 for p in loo.predicted)            # every left-out unit is predicted to fire
+
+
+def test_leave_one_out_counts_each_units_discharges(truth, loo):
+    assert [m.n_discharges for m in loo.metrics] == [tr.size for tr in truth.trains]
+
+
+def test_leave_one_out_never_uses_the_left_out_units_own_train(truth, loo):
+    """Unit j's prediction may use its first discharge (its recruitment force) and nothing else."""
+    j = 7
+    trains = list(truth.trains)
+    tr = trains[j]
+    trains[j] = np.concatenate([tr[:1], tr[2::2]])           # every other discharge dropped
+    loo2 = rc.leave_one_out(trains, truth.result.time_s, truth.result.force_N, DUR)
+    np.testing.assert_array_equal(loo2.predicted[j], loo.predicted[j])
+    assert loo2.metrics[j].n_discharges < loo.metrics[j].n_discharges
+
+
+def test_leave_one_out_skips_a_unit_with_too_few_discharges(truth):
+    trains = list(truth.trains)
+    trains.insert(5, np.array([4.0, 4.1]))                   # file unit 6: 2 discharges
+    out = rc.leave_one_out(trains, truth.result.time_s, truth.result.force_N, DUR)
+    assert out.skipped == (6,)
+    assert 6 not in set(out.unit.tolist()) and out.unit.size == N_DEC == len(out.metrics)
+    assert list(out.unit) == [1, 2, 3, 4, 5] + list(range(7, N_DEC + 2))
+    assert len(out.warnings) == 1 and "unit 6" in out.warnings[0] and "\n" not in out.warnings[0]
+
+
+def test_leave_one_out_needs_three_units(truth):
+    with pytest.raises(nm.InputError):
+        rc.leave_one_out(truth.trains[:2], truth.result.time_s, truth.result.force_N, DUR)
+
+
+# ----------------------------------------------------------------------------- 5. real data
+
+# Caillet et al. 2022's leave-one-out (the data README and issue 12): median nRMSE %, mean r^2
+CAILLET_2022 = {"TA_35_D": (14.2, 0.869), "TA_35_H": (14.9, 0.856), "GM_30": (16.7, 0.784)}
+
+
+@pytest.mark.data
+@pytest.mark.parametrize("name, t1", [("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0)])
+def test_leave_one_out_beats_caillet_2022(name, t1):
+    from neuromech.loaders import load_decomposed_mat
+
+    rec = load_decomposed_mat(real_mat(f"{name}.mat"))
+    trains = rc.recording_trains(rec)
+    ft, f, dur = rec.time_s, rec.force, rec.duration_s
+    if t1 is not None:            # GM_30: spikes decomposed for the first trapezoid only
+        trains = [a[a < t1] for a in trains]
+        keep = ft <= t1
+        ft, f, dur = ft[keep], f[keep], t1
+    out = rc.leave_one_out(trains, ft, f, dur)
+    s = out.summary()
+    nrmse_max, r2_min = CAILLET_2022[name]
+    # measured: TA_35_D 11.7 % / 0.888, TA_35_H 11.2 % / 0.872, GM_30 10.6 % / 0.858
+    assert s["n_units"] + len(out.skipped) == rec.n_decomposed
+    assert s["median_nrmse_percent"] < nrmse_max, s
+    assert s["mean_r2"] > r2_min, s
+
+
+@pytest.mark.data
+def test_predict_force_never_reads_the_recorded_force(tmp_path, capsys):
+    src = real_mat("TA_35_H.mat")
+    d = scipy.io.loadmat(src)
+    assert np.ptp(d["ref_signal"]) > 0
+    zeroed = tmp_path / "TA_35_H_zeroed.mat"
+    scipy.io.savemat(zeroed, {"fsamp": d["fsamp"], "MUPulses": d["MUPulses"],
+                              "ref_signal": np.zeros_like(d["ref_signal"])})
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    for mat, out in ((src, a), (zeroed, b)):
+        code, _, err = run(capsys, "predict-force", mat, "--muscle", "tibialis_caillet", "-o", out)
+        assert code == 0, err
+    assert a.read_bytes() == b.read_bytes()
+    header, data = read_csv(a)
+    assert header[:2] == ["time_s", "force_N"] and data[:, 1].max() > 1.0
+
+
+# ----------------------------------------------------------------------------- 6. bad input
+
+@pytest.fixture(scope="module")
+def files(truth, tmp_path_factory):
+    """The synthetic record as a .mat and its force CSV (N), and a 100-unit config."""
+    d = tmp_path_factory.mktemp("syn")
+    return {"mat": save_mat(d / "syn.mat", truth.trains),
+            "force": save_force(d / "force.csv", truth.result.time_s, truth.result.force_N),
+            "cfg": small_cfg(d / "cfg.toml"),
+            "dir": d}
+
+
+@pytest.mark.parametrize("missing", ["MUPulses", "fsamp"])
+@pytest.mark.parametrize("command", ["predict-force", "validate-units", "calibrate-subject"])
+def test_mat_without_a_key(tmp_path, capsys, truth, files, missing, command):
+    mat = save_mat(tmp_path / "bad.mat", truth.trains, **{missing: True})
+    out, spikes = tmp_path / "out.csv", tmp_path / "spikes.csv"
+    argv = [command, mat, "--muscle", files["cfg"], "-o", out]
+    if command == "validate-units":
+        argv += ["--spikes", spikes]
+    if command == "calibrate-subject":
+        argv += ["--force", files["force"]]
+    msg = assert_user_error(capsys, [out, spikes], *argv)
+    assert missing in msg
+
+
+@pytest.mark.parametrize("command", ["calibrate-subject", "validate-units"])
+def test_force_csv_without_force_N(tmp_path, capsys, truth, files, command):
+    bad = save_force(tmp_path / "f.csv", truth.result.time_s, truth.result.force_N, name="force")
+    out, spikes = tmp_path / "out.csv", tmp_path / "spikes.csv"
+    argv = [command, files["mat"], "--force", bad, "--muscle", files["cfg"], "-o", out]
+    if command == "validate-units":
+        argv += ["--spikes", spikes]
+    msg = assert_user_error(capsys, [out, spikes], *argv)
+    assert "force_N" in msg
+
+
+@pytest.mark.parametrize("command", ["calibrate-subject", "validate-units"])
+def test_force_csv_that_does_not_cover_the_discharges(tmp_path, capsys, truth, files, command):
+    t = truth.result.time_s
+    keep = t <= 5.0                                          # the discharges run to ~9.5 s
+    bad = save_force(tmp_path / "f.csv", t[keep], truth.result.force_N[keep])
+    out, spikes = tmp_path / "out.csv", tmp_path / "spikes.csv"
+    argv = [command, files["mat"], "--force", bad, "--muscle", files["cfg"], "-o", out]
+    if command == "validate-units":
+        argv += ["--spikes", spikes]
+    msg = assert_user_error(capsys, [out, spikes], *argv)
+    assert "--force" in msg
+
+
+@pytest.mark.parametrize("command", ["predict-force", "calibrate-subject", "validate-units"])
+def test_subject_file_for_another_preset(tmp_path, capsys, files, command):
+    subj = tmp_path / "subject.toml"
+    subj.write_text('preset = "tibialis"\n[parameters]\nmechanics = { F_max_N = 500.0 }\n'
+                    '[calibration]\nbase_preset = "tibialis_caillet"\nstatus = 1\n')
+    out, spikes = tmp_path / "out.csv", tmp_path / "spikes.csv"
+    argv = [command, files["mat"], "--muscle", subj, "-o", out]
+    if command == "validate-units":
+        argv += ["--spikes", spikes]
+    if command == "calibrate-subject":
+        argv += ["--force", files["force"]]
+    msg = assert_user_error(capsys, [out, spikes], *argv)
+    assert "tibialis_caillet" in msg
+
+
+def test_subject_file_for_its_own_preset_is_accepted(tmp_path, capsys, files):
+    subj = tmp_path / "subject.toml"
+    subj.write_text('preset = "tibialis_caillet"\n[calibration]\nbase_preset = "tibialis_caillet"\nstatus = 1\n')
+    out = tmp_path / "out.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out)
+    assert code == 0, err
+    assert "not a calibrated subject file" not in err
+
+
+@pytest.mark.parametrize("command", ["predict-force", "calibrate-subject"])
+def test_pool_smaller_than_the_decomposed_units(tmp_path, capsys, files, command):
+    tiny = small_cfg(tmp_path / "tiny.toml", n_units=5)
+    out = tmp_path / "out.csv"
+    argv = [command, files["mat"], "--muscle", tiny, "-o", out]
+    if command == "calibrate-subject":
+        argv += ["--force", files["force"]]
+    msg = assert_user_error(capsys, [out], *argv)
+    assert "n_units" in msg or "pool" in msg
+
+
+def test_reconstruct_pool_refuses_a_pool_smaller_than_the_recording(truth):
+    p = truth.params.override({"anatomy.n_units": 5})
+    with pytest.raises(nm.InputError):
+        rc.reconstruct_pool(truth.trains, nm.Muscle.from_parameters(p), p, DUR)
+
+
+def _sim_cfg(path, spikes_path, pool):
+    path.write_text(f'preset = "tibialis_caillet"\n[parameters]\nanatomy = {{ n_units = {N_POOL} }}\n'
+                    f'[input]\nkind = "spike_trains"\npath = "{spikes_path}"\npool = "{pool}"\n'
+                    f'[simulation]\ndt_s = 5e-4\n')
+    return path
+
+
+def test_reconstructed_pool_needs_a_mat(tmp_path, capsys, truth):
+    csv = tmp_path / "s.csv"
+    with open(csv, "w") as f:
+        f.write("unit,time_s\n")
+        for j, tr in enumerate(truth.trains):
+            for t in tr:
+                f.write(f"{j + 1},{t:.6f}\n")
+    cfg = _sim_cfg(tmp_path / "c.toml", csv, "reconstructed")
+    out = tmp_path / "out.csv"
+    msg = assert_user_error(capsys, [out], "simulate", cfg, "-o", out, "--set", f"simulation.duration_s={DUR}")
+    assert "input.pool" in msg
+
+
+def test_simulate_a_reconstructed_pool_from_a_mat(tmp_path, capsys, truth, files):
+    forces = {}
+    for pool in ("decomposed", "reconstructed"):
+        cfg = _sim_cfg(tmp_path / f"{pool}.toml", files["mat"], pool)
+        out = tmp_path / f"{pool}.csv"
+        code, _, err = run(capsys, "simulate", cfg, "-o", out)
+        assert code == 0, err
+        header, data = read_csv(out)
+        assert header[:2] == ["time_s", "force_N"]
+        assert data[-1, 0] == pytest.approx(DUR)               # the .mat's length
+        forces[pool] = data[:, 1]
+    # 20 of 65 firing units vs all of them: the reconstructed pool pulls much harder
+    assert forces["reconstructed"].max() > 1.5 * forces["decomposed"].max()
+    f_true = np.interp(np.linspace(0, DUR, forces["reconstructed"].size), truth.result.time_s, truth.result.force_N)
+    assert np.corrcoef(f_true, forces["reconstructed"])[0, 1] > 0.95
+
+
+# ----------------------------------------------------------------------------- 7. calibrate-subject
+
+@pytest.fixture(scope="module")
+def calibrated(files, tmp_path_factory):
+    """calibrate-subject on the synthetic record with a parameter file (F_max off at 300 N)."""
+    d = tmp_path_factory.mktemp("cal")
+    pf = param_file(d / "tibialis100.toml")
+    subj = d / "subject.toml"
+    code = cli.main(["calibrate-subject", str(files["mat"]), "--force", str(files["force"]), "--muscle", str(pf),
+                     "-o", str(subj), "--quiet"])
+    return code, subj
+
+
+def test_calibrate_subject_cli_writes_a_subject_file(calibrated):
+    code, subj = calibrated
+    assert code == 0
+    raw = tomllib.loads(subj.read_text())
+    cal = raw["calibration"]
+    assert isinstance(cal["status"], int) and cal["status"] > 0
+    assert "message" in cal and cal["recording"].endswith("syn.mat")
+    F = raw["parameters"]["mechanics"]["F_max_N"]
+    # measured 598 N from a start at 300 N; the truth's is 600 N
+    assert F == pytest.approx(F_MAX_TRUE, rel=0.15)
+    lo, hi = cal["mechanics.F_max_N.ci95"]
+    assert lo <= F <= hi
+    assert cal["fit_nrmse"] < 0.05                           # measured 0.013
+    assert cal["base_preset_file"] == raw["preset_file"]
+
+
+def test_subject_file_loads_as_muscle_for_predict_force(calibrated, files, truth, tmp_path, capsys):
+    code, subj = calibrated
+    assert code == 0
+    out = tmp_path / "pf.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out)
+    assert code == 0, err
+    assert "not a calibrated subject file" not in err
+    _, data = read_csv(out)
+    f_true = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
+    # measured 1.3 % (the fit's own contraction: a check that the file carries the fit)
+    assert metrics.nrmse(f_true, data[:, 1]) < 0.05
+
+
+def test_subject_file_calibrated_from_the_preset_name(files, truth, tmp_path, capsys):
+    subj = tmp_path / "subject.toml"
+    code, _, err = run(capsys, "calibrate-subject", files["mat"], "--force", files["force"], "--muscle",
+                       "tibialis_caillet", "-o", subj, "--quiet")
+    assert code == 0, err
+    raw = tomllib.loads(subj.read_text())
+    assert raw["preset"] == "tibialis_caillet" == raw["calibration"]["base_preset"]
+    out = tmp_path / "pf.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out)
+    assert code == 0, err
+
+
+def test_subject_file_calibrated_from_a_config_with_overrides(files, tmp_path, capsys):
+    subj = tmp_path / "subject.toml"
+    code, _, err = run(capsys, "calibrate-subject", files["mat"], "--force", files["force"], "--muscle", files["cfg"],
+                       "-o", subj, "--quiet")
+    assert code == 0, err
+    out = tmp_path / "pf.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out)
+    assert code == 0, err
+    assert "anatomy" not in err
+
+
+def test_validate_units_cli_on_the_synthetic_record(files, loo, tmp_path, capsys):
+    out, spikes = tmp_path / "loo.csv", tmp_path / "loo_spikes.csv"
+    code, _, err = run(capsys, "validate-units", files["mat"], "--muscle", files["cfg"], "--force", files["force"],
+                       "-o", out, "--spikes", spikes)
+    assert code == 0, err
+    header, data = read_csv(out)
+    assert header == ["unit", "n_discharges", "nrmse_percent", "r2", "onset_error_s", "offset_error_s"]
+    assert list(data[:, 0].astype(int)) == list(range(1, N_DEC + 1))
+    # the .mat rounds the times to 1/2048 s: the same as the in-memory run to well under 1 %
+    assert np.median(data[:, 2]) == pytest.approx(loo.summary()["median_nrmse_percent"], abs=0.5)
+    sh, sd = read_csv(spikes)
+    assert sh == ["unit", "time_s"]
+    assert set(sd[:, 0].astype(int)) <= set(range(1, N_DEC + 1))
+    assert "median" in err.strip().splitlines()[-1]
