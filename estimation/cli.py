@@ -3,7 +3,7 @@
     neuromech estimate-drive FORCE --muscle CONFIG -o drive.csv [--knot-spacing 0.05]
         [--weight 0.01 | lcurve | discrepancy] [--bins 16] [--unit N|mvc_percent|arbitrary]
         [--mvc X | --plateau-percent P] [--window T0:T1] [--observe F_c|F_e] [--known]
-        [--rates rates.csv] [--plot fig.png]
+        [--rates rates.csv] [--plot fig.png] [--quiet]
     neuromech identify RECORDING --muscle CONFIG --params F_max,c1,c2,c3 -o identified.toml
         [--bounds F_max=100:5000,c1=0.5:2] [--start F_max=800] [--multistart N] [--seed S]
         [--step 0.002] [--output-dt 0.01] [--observe F_c|F_e] [--column NAME] [--csv table.csv]
@@ -33,6 +33,9 @@ the file's discharges (pool units 1..nMU by first discharge, as ``neuromech simu
 a distribution: a literature one (``TA``, ``GM``: Caillet et al. 2022) or a CSV
 ``position,threshold_percent`` (pool position i / N in (0, 1], % MVC); see
 :mod:`estimation.thresholds`.
+
+``estimate-drive`` (and ``calibrate-subject``) say on stderr what they are doing (stage, iteration,
+fit NRMSE) once they have run for 2 s, at most a line a second; ``--quiet`` silences that.
 
 Output: ``drive.csv`` (columns of :attr:`estimation.DriveEstimate.COLUMNS`, forces in the unit
 estimated in, a ``#`` header line), ``identified.toml`` (a parameter file for
@@ -167,10 +170,14 @@ def _cmd_drive(args) -> int:
             weight = float(weight)
         except ValueError:
             raise InputError("--weight", f"{weight!r}", "a number >= 0, lcurve or discrepancy") from None
-    est = dr.estimate_drive(rec, params, weight=weight, **kw)
+    from .progress import Progress
+
+    prog = Progress("estimate-drive", enabled=not args.quiet)
+    est = dr.estimate_drive(rec, params, weight=weight, progress=prog, **kw)
     if args.known:
         known = dr.place_known_units(rec.spikes, est.time_s, est.drive_percent, params)
-        est = dr.estimate_drive(rec, params, weight=weight, known=known, **kw)
+        prog.stage("with the decomposed units placed")
+        est = dr.estimate_drive(rec, params, weight=weight, known=known, progress=prog, **kw)
     est.to_csv(out)
     if rates:
         est.rates_to_csv(rates)
@@ -198,6 +205,7 @@ def register_drive(subparsers) -> None:
     s.add_argument("--mvc", type=float, help="MVC in the record's unit (arbitrary-unit force)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau level, %% MVC (arbitrary-unit force)")
     s.add_argument("--window", metavar="T0:T1", help="use only this time window, s")
+    s.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     s.add_argument("--observe", choices=("F_c", "F_e"), default="F_c", help="muscle or tendon force")
     s.add_argument("--known", action="store_true", help="decomposed units of a .mat FORCE as known inputs")
     s.add_argument("--rates", metavar="rates.csv", help="also write every unit's rate")

@@ -486,7 +486,7 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
                    known: KnownUnits | None = None, force_scale: str = "fixed", t0_s: float | None = None,
                    t1_s: float | None = None, max_outer: int = 4, uncertainty: bool = True,
                    ipopt: dict | None = None, threads: int | None = None,
-                   damping: float = DAMPING, model_error: float = MODEL_ERROR) -> DriveEstimate:
+                   damping: float = DAMPING, model_error: float = MODEL_ERROR, progress=None) -> DriveEstimate:
     """Estimate E(t) (% MVC) from ``force`` for the muscle of ``params`` (module docstring).
 
     ``force``: a :class:`ForceRecording` in ``"N"`` or ``"mvc_percent"``. ``model_error``: the
@@ -494,7 +494,12 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
     ``"fixed"`` (compare as is) or ``"fit"`` (one free positive factor on the model force, reported
     in ``info["force_scale"]``; weakly identifiable, see docs). ``known``: partial observation.
     Raises InputError on bad input (before any solve) and SolverError if IPOPT fails.
+    ``progress``: an :class:`estimation.progress.Progress` (stage and iteration lines), default
+    silent.
     """
+    from .progress import SILENT
+
+    progress = progress or SILENT
     t_wall = time.perf_counter()
     check_types(force, params, muscle)
     if force.unit == "arbitrary":
@@ -526,6 +531,7 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
             and min(n_bins, n_free) > MAX_BINS):   # the bins actually built (at most one per unit)
         raise InputError("n_bins", f"{n_bins} for {n_free} units", f"an integer in [1, {MAX_BINS}] (gap to the "
                          "spiking model: 16 bins 1.2 %, one per unit 1.0 %; docs/estimation.md)")
+    progress.stage(f"building the surrogate ({n_bins} bins, {K} knots)")
     model = DriveModel(params, muscle, n_bins, () if known is None else known.pool_index)
     n_sub = model.substeps(knot, fine_multiple=known is not None and known.pool_index.size > 0)
     h = knot / n_sub
@@ -572,9 +578,14 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
         X = runner.states(E, fext)
         return np.concatenate([(y_obs - to_obs * sc * X[1:, oi]) / norm, c_reg * (Dm @ E)])
 
+    n_jac = [0]
+
     def residual_jacobian(z):
         E, sc = split(z)
         X = runner.states(E, fext)
+        n_jac[0] += 1
+        r_now = (y_obs - to_obs * sc * X[1:, oi])
+        progress.step(f"iteration {n_jac[0]}, fit NRMSE {100 * float(np.sqrt(np.mean(r_now ** 2))) / span:.2f} %")
         Jx = runner.sensitivity(X, E, fext, oi)                    # d x_oi / d E at knots 1..K
         rd = (y_obs - to_obs * sc * X[1:, oi]) / norm
         Jd = -to_obs * sc * Jx / norm
@@ -618,6 +629,7 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
         stats_all.append({k: stats.get(k) for k in ("return_status", "iter_count", "wall_s")})
         return sol["x"]
 
+    progress.stage("solve (IPOPT, Gauss-Newton)")
     for outer in range(max(1, int(max_outer))):
         z = bounded_solve(z)
         if known is None or not known.pool_index.size:
@@ -644,6 +656,7 @@ def estimate_drive(force: ForceRecording, params: Parameters, *, muscle: nm.Musc
     sd = np.full(K + 1, np.nan)
     lo = hi = None
     if uncertainty:
+        progress.stage("uncertainty band")
         J = to_obs * s_hat * runner.sensitivity(Xh, E_hat, fext, oi)
         rest = float(model.rte[model.units].min()) + 1.0  # lowest threshold + the smoothing width
         sd = posterior_sd(J, resid, span, weight, knot, E_hat, model_error, rest)

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,7 +148,7 @@ def _correlation_samples(r: np.ndarray) -> float:
 
 
 def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, duration_s: float,
-                      fit_gain: bool = False, progress: bool = False) -> SubjectCalibration:
+                      fit_gain: bool = False, progress=None) -> SubjectCalibration:
     """Fit F_max and d0 (and s with ``fit_gain``; :data:`FIT_NAMES`) so that the reconstructed pool's force matches ``force_N`` (N).
 
     ``trains``: the decomposed units' discharge times (s), file order; ``force_time_s``,
@@ -166,6 +165,9 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
         raise InputError("force", "NaN or infinite sample", "finite values")
     if np.ptp(f) <= 0:
         raise InputError("force_N", "constant force", "a contraction (varying force)")
+    from .progress import SILENT
+
+    progress = progress or SILENT
     t0 = time.perf_counter()
     names = FIT_NAMES if fit_gain else FIT_NAMES[:2]
     grid_dt = FIT_OUTPUT_DT_S
@@ -179,8 +181,7 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
         p = params.override(dict(zip(names, (float(v) for v in x))))
         res, _ = predict_force(trains, p, duration_s, dt_s=dt_s, output_dt_s=grid_dt)
         n_eval[0] += 1
-        if progress:
-            print(f"neuromech: calibrate-subject: forward run {n_eval[0]}", file=sys.stderr, flush=True)
+        progress.step(f"forward run {n_eval[0]}")
         return res.time_s, res.force_N
 
     # 1. a coarse grid over (d0, s), F_max scaled by least squares at each point (the force is
@@ -191,6 +192,7 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     x0 = x0[:len(names)]
     ref = None
     best = (math.inf, x0)
+    progress.stage(f"grid over d0 ({len(GRID_OFFSET)} points" + (f" x {len(GRID_GAIN)} gains)" if fit_gain else ")"))
     for s_ in (GRID_GAIN if fit_gain else (None,)):
         for d_ in GRID_OFFSET:
             x = np.array([x0[0], x0[1] + d_] + ([s_] if fit_gain else []))
@@ -207,6 +209,7 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     x0 = np.clip(best[1], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
 
     # 2. local refinement of all three, steps large enough to see past single-unit events
+    progress.stage("least-squares refinement")
     def resid(x):
         _, y = run(x)
         return y - ref

@@ -104,7 +104,10 @@ def _cmd_calibrate_subject(args) -> int:
     print(f"{PROG}: calibrate-subject: fitting {Path(args.recording).name} against {Path(args.force).name} "
           f"({duration:g} s)...", file=sys.stderr, flush=True)
     try:
-        cal = calibrate_subject(trains, ft, f, params, duration, fit_gain=args.fit_gain, progress=not args.quiet)
+        from .progress import Progress
+
+        cal = calibrate_subject(trains, ft, f, params, duration, fit_gain=args.fit_gain,
+                                progress=Progress("calibrate-subject", enabled=not args.quiet))
     except SolverError as e:
         print(f"{PROG}: calibrate-subject: {e}", file=sys.stderr)
         return 1
