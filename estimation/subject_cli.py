@@ -8,7 +8,8 @@
 REC.mat: a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``). FORCE.csv:
 ``time_s,force_N`` (N), covering the recording's discharges; with ``--force`` the .mat's
 ``ref_signal`` is not read. ``predict-force`` never reads the recording's force (its length, the
-record's duration, is the default ``--duration``). ``validate-units`` reads the force
+record's duration, is the default ``--duration``; without ``ref_signal``, 1 s past the last
+discharge). ``validate-units`` reads the force
 (``ref_signal``, or ``--force``) for each left-out unit's recruitment threshold; the force's unit
 does not matter to it (``--unit`` and ``--plateau-percent`` are accepted for symmetry with
 ``estimate-drive`` and only checked).
@@ -27,10 +28,11 @@ from neuromech.errors import InputError, SolverError
 from .cli import PROG, _check_out, _distinct, _load_muscle, _parse_window
 
 
-def _recording(path: str):
+def _recording(path: str, need_force: bool = False):
+    """The recording; its ``ref_signal`` only where the command reads it (``need_force``)."""
     from neuromech.loaders import load_decomposed_mat
 
-    return load_decomposed_mat(path)
+    return load_decomposed_mat(path, require_force=need_force)
 
 
 def _trains(rec, t1_s: float | None = None) -> list[np.ndarray]:
@@ -188,10 +190,15 @@ def _cmd_predict_force(args) -> int:
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args.recording)
     trains = _trains(rec)
-    duration = rec.duration_s if args.duration is None else args.duration
+    lo, hi = _span(trains)
+    if args.duration is not None:
+        duration = args.duration
+    elif rec.force.size:
+        duration = rec.duration_s
+    else:   # no ref_signal: the record ends a second after its last discharge
+        duration = hi + 1.0
     if not (np.isfinite(duration) and duration > 0):
         raise InputError("--duration", f"{duration!r}", "> 0 s")
-    lo, hi = _span(trains)
     if hi >= duration:
         raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
                          f"> {hi:g} s")
@@ -239,18 +246,20 @@ def _cmd_validate_units(args) -> int:
         raise InputError("--plateau-percent", f"{args.plateau_percent!r}", "(0, 100] % MVC")
     _check_subject(args.muscle)
     _load_muscle(args.muscle)          # checked: the same --muscle as the other commands
-    rec = _recording(args.recording)
+    rec = _recording(args.recording, need_force=not args.force)
     w0, w1 = _parse_window(args.window)
     if w0 not in (None, 0.0):
         raise InputError("--window", f"starts at {w0:g} s", "0:T1 (the record from its start)")
-    t1 = rec.duration_s if w1 is None else w1
-    if not (t1 > 0 and t1 <= rec.duration_s + 1e-9):
-        raise InputError("--window", f"ends at {t1:g} s", f"(0, {rec.duration_s:g}] s")
-    trains = _trains(rec, t1)
     if args.force:
-        ft, f = _force_csv(args.force, trains)
+        ft, f = _force_csv(args.force, _trains(rec))
+        end = float(ft[-1])
     else:
         ft, f = rec.time_s, rec.force
+        end = rec.duration_s
+    t1 = end if w1 is None else w1
+    if not (t1 > 0 and t1 <= end + 1e-9):
+        raise InputError("--window", f"ends at {t1:g} s", f"(0, {end:g}] s (the force's span)")
+    trains = _trains(rec, t1)
     _warn_short(trains, args.recording)
     loo = leave_one_out(trains, ft, f, t1, field_name=args.recording)
     buf = io.StringIO()

@@ -223,7 +223,8 @@ def _order_units(path: str, pulses: list[np.ndarray], n: int, unit_order) -> np.
 
 
 def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
-                        unit_order: str | Sequence[int] | None = None) -> DecomposedRecording:
+                        unit_order: str | Sequence[int] | None = None,
+                        require_force: bool = True) -> DecomposedRecording:
     """Read a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``).
 
     ``n_units`` (default: the number of decomposed units nMU) places the nMU units into a bigger
@@ -231,6 +232,8 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
     ``None`` -> pool units 1..nMU in file order; ``"first_discharge"`` -> sorted by first
     discharge time (earliest = unit 1, a proxy for recruitment order: decomposition output is not
     sorted by threshold); or a sequence of nMU distinct pool units counted from 1.
+    ``require_force=False``: a file without ``ref_signal`` is read too (``force`` then empty: for
+    commands that never use the force, e.g. ``predict-force``).
     """
     p = _check_file(path)
     import scipy.io
@@ -240,9 +243,10 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
     except Exception as e:  # scipy raises ValueError, TypeError, NotImplementedError (v7.3), ...
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise InputError(p, f"not a readable MATLAB v5 file ({reason})") from None
-    for key in ("fsamp", "MUPulses", "ref_signal"):
+    for key in ("fsamp", "MUPulses", "ref_signal") if require_force else ("fsamp", "MUPulses"):
         if key not in data:
-            raise InputError(p, f"missing key {key!r}", "keys fsamp, MUPulses, ref_signal")
+            raise InputError(p, f"missing key {key!r}", "keys fsamp, MUPulses, ref_signal"
+                             if require_force else "keys fsamp, MUPulses (ref_signal optional)")
     try:
         fs = float(np.asarray(_unwrap(data["fsamp"]), dtype=float).ravel()[0])
     except (TypeError, ValueError, IndexError):
@@ -250,7 +254,7 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
     if not math.isfinite(fs) or not 0 < fs <= 1e6:
         raise InputError(p, f"fsamp = {fs:g} Hz", "(0, 1e6] Hz (HD-sEMG: ~2048 Hz)")
     try:
-        force = np.asarray(_unwrap(data["ref_signal"]), dtype=float)
+        force = np.asarray(_unwrap(data["ref_signal"]) if "ref_signal" in data else np.empty(0), dtype=float)
     except (TypeError, ValueError):
         raise InputError(p, "ref_signal is not numeric") from None
     if sum(s > 1 for s in force.shape) > 1:

@@ -639,3 +639,23 @@ def test_validate_units_cli_on_the_synthetic_record(files, loo, tmp_path, capsys
     assert sh == ["unit", "time_s"]
     assert set(sd[:, 0].astype(int)) <= set(range(1, N_DEC + 1))
     assert "median" in err.strip().splitlines()[-1]
+
+
+def test_ref_signal_is_needed_only_where_the_force_is_read(tmp_path, capsys, truth, files):
+    """predict-force (never reads the force) and validate-units --force take a .mat without
+    ref_signal; validate-units without --force refuses it."""
+    mat = save_mat(tmp_path / "noref.mat", truth.trains, ref_signal=True)
+    out = tmp_path / "f.csv"
+    code, _, err = run(capsys, "predict-force", mat, "--muscle", files["cfg"], "-o", out)
+    assert code == 0, err
+    header, data = read_csv(out)
+    t = data[:, header.index("time_s")]
+    last = max(tr[-1] for tr in truth.trains)
+    assert t[-1] == pytest.approx(last + 1.0, abs=2e-3)      # no record length: a second past the last discharge
+    loo, spk = tmp_path / "loo.csv", tmp_path / "spk.csv"
+    msg = assert_user_error(capsys, [loo, spk], "validate-units", mat, "--muscle", files["cfg"], "-o", loo,
+                            "--spikes", spk)
+    assert "ref_signal" in msg
+    code, _, err = run(capsys, "validate-units", mat, "--muscle", files["cfg"], "--force", files["force"],
+                       "-o", loo, "--spikes", spk)
+    assert code == 0 and loo.exists(), err
