@@ -94,21 +94,19 @@ class SubjectCalibration:
         from neuromech.result import atomic_write_text
 
         q = _toml_value
-
-        out = [f"description = {q('subject calibration (neuromech calibrate-subject) on ' + self.provenance.get('recording', '?'))}",
-               f"{base_kind} = {q(base)}", "", "[parameters]"]
+        what = "subject calibration (neuromech calibrate-subject) on " + self.provenance.get("recording", "?")
+        out = [f"description = {q(what)}", f"{base_kind} = {q(base)}", "", "[parameters]"]
         values = {k: v for k, v in (overrides or {}).items() if k not in self.estimates}
         values.update(self.estimates)
         for k, v in values.items():          # dotted keys: [parameters] mechanics.F_max_N = ...
-            out.append(f"{'.'.join(_key(part) for part in k.split('.'))} = {_toml_value(v)}")
+            out.append(f"{'.'.join(_key(part) for part in k.split('.'))} = {q(v)}")
         out += ["", "[calibration]", f"base_{base_kind} = {q(base)}"]
         for k, v in self.provenance.items():
-            out.append(f"{k} = {q(v) if isinstance(v, str) else repr(v)}")
-        out += [f"status = {self.status}", f"message = {q(self.message)}", f"fit_nrmse = {self.nrmse!r}",
+            out.append(f"{k} = {q(v)}")
+        out += [f"status = {self.status}", f"message = {q(self.message)}", f"fit_nrmse = {q(self.nrmse)}",
                 f"n_evaluations = {self.n_evaluations}"]
         for k in self.estimates:
-            lo, hi = self.intervals[k]
-            out.append(f'"{k}.ci95" = [{lo!r}, {hi!r}]')
+            out.append(f'"{k}.ci95" = {q(list(self.intervals[k]))}')
         atomic_write_text(path, "\n".join(out) + "\n")
 
     def plot(self, path=None, title: str | None = None):
@@ -120,7 +118,8 @@ class SubjectCalibration:
 
         fig, ax = plt.subplots(figsize=(8, 3.5))
         ax.plot(self.time_s, self.force_N, "k", lw=1.2, label="recorded")
-        ax.plot(self.time_s, self.fitted_N, "C3", lw=1.0, label=f"calibrated model (NRMSE {100 * self.nrmse:.1f} %)")
+        ax.plot(self.time_s, self.fitted_N, "C3", lw=1.0,
+                label=f"calibrated model (NRMSE {100 * self.nrmse:.1f} %)")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("force (N)")
         ax.legend(frameon=False)
@@ -149,7 +148,8 @@ def _correlation_samples(r: np.ndarray) -> float:
 
 def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, duration_s: float,
                       fit_gain: bool = False, progress=None) -> SubjectCalibration:
-    """Fit F_max and d0 (and s with ``fit_gain``; :data:`FIT_NAMES`) so that the reconstructed pool's force matches ``force_N`` (N).
+    """Fit F_max and d0 (and s with ``fit_gain``; :data:`FIT_NAMES`) so that the reconstructed
+    pool's force matches ``force_N`` (N).
 
     ``trains``: the decomposed units' discharge times (s), file order; ``force_time_s``,
     ``force_N``: the recorded force, which must cover ``[0, duration_s]``. Raises
@@ -215,8 +215,9 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
         return y - ref
 
     try:
-        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=np.array([max(x0[0] * 0.1, 1.0), 1.0, 0.05])[:len(names)],
-                            diff_step=np.array([1e-2, 0.05 / max(abs(x0[1]), 1.0), 0.05])[:len(names)], max_nfev=100)
+        scale = np.array([max(x0[0] * 0.1, 1.0), 1.0, 0.05])[:len(names)]
+        step = np.array([1e-2, 0.05 / max(abs(x0[1]), 1.0), 0.05])[:len(names)]
+        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, diff_step=step, max_nfev=100)
     except (ValueError, np.linalg.LinAlgError) as e:
         raise SolverError(f"calibrate-subject: the fit failed ({e})", status="exception") from None
     if sol.status <= 0 or not np.all(np.isfinite(sol.x)) or not np.all(np.isfinite(sol.fun)):

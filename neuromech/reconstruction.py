@@ -13,20 +13,22 @@ This module builds them from the decomposed trains alone (never the force):
    Luca & Erim (1994) estimated with per-unit offsets instead of Caillet et al. 2022's filtered
    cumulative spike train, which depends on how many units happen to be decomposed.
 2. **Thresholds on the drive scale.** Unit k's recruitment threshold is ``theta_k = D(t_first,k)``
-   (made monotone in first-discharge time), its derecruitment threshold ``D(t_last,k)``. Two lines fitted over the decomposed units carry
-   what the recorded units say about the others: the offset ``c(theta) = c0 + c1 theta`` and the
-   derecruitment threshold ``theta_d(theta)`` (hysteresis).
+   (made monotone in first-discharge time), its derecruitment threshold ``D(t_last,k)``. Two
+   lines fitted over the decomposed units carry what the recorded units say about the others: the
+   offset ``c(theta) = c0 + c1 theta`` and the derecruitment threshold ``theta_d(theta)``
+   (hysteresis).
 3. **The pool.** Pool unit i (eq 1's ``RTE_i``, % MVC) gets the drive threshold
    ``theta_i = A + d0 + s RTE_i``: ``A`` is the mean of the three lowest decomposed thresholds
    (:func:`drive_anchor`: the drive's zero is arbitrary, its lowest recruits are not); ``d0`` (Hz,
    where the pool's first unit starts relative to them) and ``s`` (Hz per % MVC, eq 2's gain) are
    subject parameters (``[reconstruction]``: fitted by ``neuromech calibrate-subject``;
-   uncalibrated, ``d0 = 0`` and ``s`` is eq 2's gain of unit 1, ``(PFR_1 - Fr_min) / 100 %``). Each decomposed unit takes the free pool position whose
-   ``theta_i`` is nearest its own (placed in order of threshold) and keeps its recorded train.
+   uncalibrated, ``d0 = 0`` and ``s`` is eq 2's gain of unit 1, ``(PFR_1 - Fr_min) / 100 %``).
+   Each decomposed unit takes the free pool position whose ``theta_i`` is nearest its own (in
+   order of threshold, each above the previous one) and keeps its recorded train.
 4. **Trains of the others**: a unit is recruited when ``D(t) >= theta_i`` and derecruited when
    ``D(t) < theta_d(theta_i)``; while recruited it fires at ``max(D(t) - c(theta_i), min_rate)``
    capped at eq 2's ``PFR_i``, its discharges where the integral of the rate crosses a whole number
-   (deterministic; the first at recruitment).
+   (deterministic; the first at the recruitment instant).
 
 Times in s, rates in Hz; arrays over units are in pool order unless stated.
 """
@@ -56,7 +58,8 @@ MIN_DISCHARGES = 3
 #: Samples within this time of a unit's first/last discharge are left out of the drive fit: the
 #: 400 ms window smears the rate there (s).
 EDGE_S = 0.2
-#: Alternating-means iterations of the drive fit (converged to < 1e-6 Hz by 30 on the records).
+#: Alternating-means iterations of the drive fit (on the three records the drive after 20 is within
+#: 5e-12 Hz of the drive after 200).
 ALS_ITERATIONS = 40
 #: Before the first and after the last decomposed discharge the drive is extrapolated over this
 #: long (s), falling at least this fast (Hz/s); beyond, nothing fires. 3 s rather than 1 s: the
