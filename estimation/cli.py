@@ -1,7 +1,7 @@
 """``neuromech estimate-drive`` and ``neuromech identify`` (entry points of the neuromech CLI).
 
-    neuromech estimate-drive FORCE --muscle CONFIG -o drive.csv [--knot-spacing 0.05]
-        [--weight 0.01 | lcurve | discrepancy] [--bins 16] [--unit N|mvc_percent|arbitrary]
+    neuromech estimate-drive FORCE --muscle CONFIG -o drive.csv [--knot-spacing 0.1]
+        [--weight 0.01 | lcurve | discrepancy] [--bins 8] [--unit N|mvc_percent|arbitrary]
         [--mvc X | --plateau-percent P] [--window T0:T1] [--observe F_c|F_e] [--known]
         [--rates rates.csv] [--plot fig.png] [--quiet]
     neuromech identify RECORDING --muscle CONFIG --params F_max,c1,c2,c3 -o identified.toml
@@ -197,9 +197,12 @@ def register_drive(subparsers) -> None:
     s.add_argument("force", metavar="FORCE", help="force record: CSV time_s,<force> or decomposed .mat")
     s.add_argument("--muscle", required=True, metavar="CONFIG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="drive.csv")
-    s.add_argument("--knot-spacing", type=float, default=0.05, metavar="S", help="knot spacing of E(t), s")
+    # CLI defaults: the real-data settings (docs/estimation.md). Against 0.05 s and 16 bins (the API's
+    # defaults) on TA_35_D / GM_30: the same fit NRMSE (1.43 / 0.20 %), the drive within 0.29 / 0.13
+    # % MVC RMS, and 2.7 / 2.4 times faster (12.0 -> 4.5 s, 16.9 -> 7.1 s on a loaded 2-core machine)
+    s.add_argument("--knot-spacing", type=float, default=0.1, metavar="S", help="knot spacing of E(t), s")
     s.add_argument("--weight", default="0.01", metavar="W", help="smoothness weight, or lcurve / discrepancy")
-    s.add_argument("--bins", type=int, default=16, metavar="N", help="unit bins of the surrogate")
+    s.add_argument("--bins", type=int, default=8, metavar="N", help="unit bins of the surrogate")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
     s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default force_N)")
     s.add_argument("--mvc", type=float, help="MVC in the record's unit (arbitrary-unit force)")
