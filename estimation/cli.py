@@ -198,7 +198,7 @@ def register_drive(subparsers) -> None:
     s.add_argument("--muscle", required=True, metavar="CONFIG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="drive.csv")
     # CLI defaults: the real-data settings (docs/estimation.md). Against 0.05 s and 16 bins (the API's
-    # defaults) on TA_35_D / GM_30: the same fit NRMSE (1.43 / 0.20 %), the drive within 0.29 / 0.13
+    # defaults) on TA_35_D / GM_30: fit NRMSE 1.43 / 0.20 % (against 1.43 / 0.22), the drive within 0.29 / 0.13
     # % MVC RMS, and 2.7 / 2.4 times faster (12.0 -> 4.5 s, 16.9 -> 7.1 s on a loaded 2-core machine)
     s.add_argument("--knot-spacing", type=float, default=0.1, metavar="S", help="knot spacing of E(t), s")
     s.add_argument("--weight", default="0.01", metavar="W", help="smoothness weight, or lcurve / discrepancy")
