@@ -141,7 +141,7 @@ def read_toml(path: Path, field_name: str) -> dict:
     line and column (one-line InputError). Shared by every TOML reader."""
     _existing_file(field_name, path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM (Windows editors) is not TOML
+        return _params.loads_toml(path.read_text(encoding="utf-8-sig"), str(path))  # a BOM (Windows editors) is not TOML
     except tomllib.TOMLDecodeError as e:
         raise InputError(str(path), f"malformed TOML: {e}") from None
     except UnicodeDecodeError:

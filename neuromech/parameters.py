@@ -298,12 +298,52 @@ class Parameters(dict):
             raise InputError("anatomy.n_units", f"missing from {source} (or give anatomy.submuscles)", ">= 1")
 
 
+#: Deepest nesting of tables and arrays a TOML input (config, parameter file, study, ``--set``
+#: value) may have: the deepest the formats use is 4 (``[[base.parameters.anatomy.submuscles]]``);
+#: tomllib itself recurses once per level and dies with a RecursionError near 500.
+MAX_TOML_DEPTH = 32
+
+
+def check_depth(value: Any, field: str, limit: int = MAX_TOML_DEPTH) -> None:
+    """One-line InputError naming the key whose value nests tables/arrays deeper than ``limit``
+    (walked without recursion, so that any depth is refused, not a RecursionError)."""
+    stack = [(value, 0, "")]
+    while stack:
+        v, depth, where = stack.pop()
+        if isinstance(v, Mapping):
+            children = [(f"{where}.{k}" if where else str(k), c) for k, c in v.items()]
+        elif isinstance(v, (list, tuple)):
+            children = [(f"{where}[{j}]", c) for j, c in enumerate(v)]
+        else:
+            continue
+        if depth >= limit:
+            shown = where if len(where) <= 60 else where[:57] + "..."
+            raise InputError(f"{field} {shown}".strip() if shown else field,
+                             f"tables/arrays nested deeper than {limit} levels",
+                             f"at most {limit} levels")
+        stack.extend((c, depth + 1, w) for w, c in children)
+
+
+def loads_toml(text: str, field: str, depth_check: bool = True) -> dict:
+    """``tomllib.loads`` whose every failure but a syntax error (:class:`tomllib.TOMLDecodeError`,
+    left to the caller, who knows the file) is a one-line InputError naming ``field``: nesting too
+    deep to parse, or deeper than :data:`MAX_TOML_DEPTH` levels. The one place TOML is parsed."""
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        raise InputError(field, "tables/arrays nested too deep to parse",
+                         f"at most {MAX_TOML_DEPTH} levels") from None
+    if depth_check:
+        check_depth(data, field)
+    return data
+
+
 def _read_toml_resource(name: str) -> dict:
     try:
         text = resources.files("neuromech.presets").joinpath(f"{name}.toml").read_text()
     except FileNotFoundError:
         raise InputError("preset", f"unknown preset {name!r}", ", ".join(list_presets())) from None
-    return tomllib.loads(text)
+    return loads_toml(text, f"preset {name}")
 
 
 def list_presets() -> list[str]:
@@ -340,11 +380,15 @@ def load_parameter_file(path, data: Mapping | None = None) -> Parameters:
     if data is None:
         try:
             with open(path, "rb") as f:
-                data = tomllib.load(f)
+                data = loads_toml(f.read().decode("utf-8-sig"), path)
         except FileNotFoundError:
             raise InputError(path, "file not found") from None
         except tomllib.TOMLDecodeError as e:
             raise InputError(path, f"malformed TOML: {e}") from None
+        except UnicodeDecodeError:
+            raise InputError(path, "not a UTF-8 text file") from None
+        except OSError as e:
+            raise InputError(path, f"cannot read file ({e.strerror or e})") from None
     p = Parameters(_deep_merge(base_layout(), data), name=os.path.splitext(os.path.basename(path))[0])
     p.check_complete(path)
     return p
@@ -357,9 +401,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key, raw = text.split("=", 1)
     key, raw = key.strip(), raw.strip()
     try:
-        value = tomllib.loads(f"v = {raw}")["v"]
+        value = loads_toml(f"v = {raw}", f"--set {key}", depth_check=False)["v"]
     except tomllib.TOMLDecodeError:
         value = raw  # bare strings (file paths) stay strings
+    check_depth(value, f"--set {key}")
     return key, value
 
 

@@ -1,0 +1,130 @@
+"""Hostile input (issue 13): each class of failure found by the adversarial review, one test per
+class that failed before its fix. The property-based fuzzing of the same commands: test_fuzz.py."""
+from pathlib import Path
+
+import pytest
+
+from neuromech import cli
+
+DEEP = 600   # levels of nesting: Python's recursion limit is 1000, tomllib uses ~2 frames a level
+
+SIM = """
+preset = "fusion_M1"
+[parameters]
+anatomy = { n_units = 20 }
+[input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+[simulation]
+duration_s = 0.1
+"""
+
+DESIGN = """
+preset = "fusion_M1"
+[parameters]
+anatomy = { n_units = 40 }
+[target]
+shape = "plateau"
+level_N = 0.4
+duration_s = 0.3
+scale = "max"
+[pulses]
+n_pulses = 4
+frequency_Hz = 20.0
+[solver]
+max_iter = 50
+"""
+
+STUDY = """
+[base]
+preset = "fusion_M1"
+[base.parameters]
+anatomy = { n_units = 20 }
+[base.input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+[base.simulation]
+duration_s = 0.1
+[design]
+kind = "grid"
+[design.parameters]
+"mechanics.F_max_N" = [300.0, 400.0]
+"""
+
+
+def run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def refused(capsys, outputs, *argv, field=None) -> str:
+    """Exit 2, one stderr line, no traceback, none of ``outputs`` written."""
+    code, out, err = run(capsys, *argv)
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("neuromech: error: "), err
+    assert "Traceback" not in err
+    if field is not None:
+        assert field in lines[0], err
+    for p in outputs:
+        assert not Path(p).exists(), p
+    return lines[0]
+
+
+def nested(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+# ----------------------------------------------------------------------------- 1. deep nesting
+
+@pytest.mark.parametrize("where", ["file", "set", "inline_table"])
+def test_deeply_nested_simulate_config_is_refused(tmp_path, capsys, where):
+    out = tmp_path / "o.csv"
+    if where == "file":
+        cfg = tmp_path / "c.toml"
+        cfg.write_text(f"x = {nested(DEEP)}\n" + SIM)
+        sets = []
+    elif where == "set":
+        cfg = tmp_path / "c.toml"
+        cfg.write_text(SIM)
+        sets = ["--set", f"mechanics.F_max_N={nested(DEEP)}"]
+    else:
+        cfg = tmp_path / "c.toml"
+        cfg.write_text("x = " + "{a = " * DEEP + "1" + "}" * DEEP + "\n" + SIM)
+        sets = []
+    line = refused(capsys, [out], "simulate", cfg, "-o", out, *sets)
+    assert "nest" in line
+
+
+def test_deeply_nested_configs_of_every_command(tmp_path, capsys):
+    deep = f"x = {nested(DEEP)}\n"
+    out = tmp_path / "o.csv"
+    d = tmp_path / "d.toml"
+    d.write_text(deep + DESIGN)
+    assert "nest" in refused(capsys, [out], "design-fes", d, "-o", out)
+    s = tmp_path / "s.toml"
+    s.write_text(deep + STUDY)
+    refused(capsys, [tmp_path / "res"], "study", s, "-o", tmp_path / "res")
+    m = tmp_path / "m.toml"
+    m.write_text(deep + SIM)
+    rec = tmp_path / "f.csv"
+    rec.write_text("time_s,force_N\n" + "".join(f"{j * 0.01},{j}\n" for j in range(50)))
+    refused(capsys, [out], "estimate-drive", rec, "--muscle", m, "-o", out)
+    refused(capsys, [out], "identify", rec, "--muscle", m, "--params", "F_max", "-o", out)
+    # a parameter file (preset_file) nested too deep
+    pf = tmp_path / "p.toml"
+    pf.write_text(f"mechanics = {{ F_max_N = {nested(DEEP)} }}\n")
+    c = tmp_path / "c.toml"
+    c.write_text(SIM.replace('preset = "fusion_M1"', f'preset_file = "{pf}"'))
+    refused(capsys, [out], "simulate", c, "-o", out)
+
+
+def test_moderate_nesting_is_refused_by_name_not_deep_inside(tmp_path, capsys):
+    # 40 levels parse, but no config key takes them: refused naming the key (not a RecursionError
+    # later, in a deepcopy or a flatten)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM + "[parameters.mechanics]\nF_max_N = " + nested(40) + "\n")
+    out = tmp_path / "o.csv"
+    line = refused(capsys, [out], "simulate", cfg, "-o", out)
+    assert "mechanics.F_max_N" in line or "parameters.mechanics" in line
