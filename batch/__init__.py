@@ -14,7 +14,7 @@ Study file (TOML)
 ::
 
     description = "free text"               # optional
-    seed = 1                                # int >= 0, seeds random, sobol and morris designs (default 0)
+    seed = 1                                # int in [0, 2^32 - 1], seeds random, sobol and morris designs (default 0)
 
     [base]                                  # a simulation config: the layout of `neuromech simulate`
     preset = "fusion_M1"                    # (see neuromech.config), as sub-tables of [base]

@@ -20,7 +20,7 @@ import numpy as np
 
 import neuromech
 from neuromech.config import PATH_KEYS, SimulationConfig, check_keys, expect_table, path_values, read_toml
-from neuromech.errors import InputError
+from neuromech.errors import MAX_SEED, InputError
 from neuromech.simulate import check_stability
 from neuromech.parameters import SCHEMA, TYPES, Field
 
@@ -452,7 +452,7 @@ def study_from_dict(raw: Mapping, base_dir: str | os.PathLike = ".", source: Pat
     desc = raw.get("description", "")
     if not isinstance(desc, str):
         raise InputError("description", f"expected a string, got {desc!r}")
-    seed = _int("seed", raw.get("seed", 0), 0, 2**63 - 1)
+    seed = _int("seed", raw.get("seed", 0), 0, MAX_SEED)   # 32-bit, as every seed (neuromech.errors)
 
     # -- base config
     if ("base" in raw) == ("base_config" in raw):

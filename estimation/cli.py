@@ -133,6 +133,9 @@ def _cmd_drive(args) -> int:
     from . import drive as dr
     from .recording import load_force
 
+    from neuromech.errors import check_int
+
+    check_int("--bins", args.bins, 1, dr.MAX_BINS_ARG)   # integer options: ranged before any work
     out = _check_out(args.output, "-o")
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
     rates = _check_out(args.rates, "--rates") if args.rates else None
@@ -192,7 +195,8 @@ def register_drive(subparsers) -> None:
     s.add_argument("-o", "--output", required=True, metavar="drive.csv")
     s.add_argument("--knot-spacing", type=float, default=0.05, metavar="S", help="knot spacing of E(t), s")
     s.add_argument("--weight", default="0.01", metavar="W", help="smoothness weight, or lcurve / discrepancy")
-    s.add_argument("--bins", type=int, default=16, metavar="N", help="unit bins of the surrogate")
+    s.add_argument("--bins", type=int, default=16, metavar="N",
+                   help="unit bins of the surrogate, [1, 100000] (at most 64 are built; one per unit if fewer units)")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
     s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default force_N)")
     s.add_argument("--mvc", type=float, help="MVC in the record's unit (arbitrary-unit force)")
@@ -238,6 +242,12 @@ def _cmd_identify(args) -> int:
     from .identify import identify, resolve_names
     from .recording import load_force
 
+    from neuromech.errors import MAX_SEED, check_int
+
+    from .identify import MAX_MULTISTART
+
+    check_int("--multistart", args.multistart, 0, MAX_MULTISTART)   # integer options: ranged first
+    check_int("--seed", args.seed, 0, MAX_SEED)
     out = _check_out(args.output, "-o")
     csv = _check_out(args.csv, "--csv") if args.csv else None
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
@@ -275,8 +285,8 @@ def register_identify(subparsers) -> None:
     s.add_argument("-o", "--output", required=True, metavar="identified.toml")
     s.add_argument("--bounds", metavar="NAME=LO:HI,...")
     s.add_argument("--start", metavar="NAME=VALUE,...")
-    s.add_argument("--multistart", type=int, default=0, metavar="N", help="extra seeded starts")
-    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--multistart", type=int, default=0, metavar="N", help="extra seeded starts, [0, 1000]")
+    s.add_argument("--seed", type=int, default=0, help="seed of the extra starts, [0, 2^32 - 1]")
     s.add_argument("--step", type=float, default=None, metavar="S",
                    help="integration step, s (default 0.002; 0.0005 with --observe F_e)")
     s.add_argument("--observe", choices=("F_c", "F_e"), default="F_c", help="muscle or tendon force")

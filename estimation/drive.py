@@ -48,7 +48,7 @@ import numpy as np
 
 import neuromech as nm
 from neuromech import scheme
-from neuromech.errors import InputError, at_least
+from neuromech.errors import InputError, at_least, check_int
 from neuromech.metrics import nrmse
 from neuromech.parameters import Parameters
 from neuromech.recruitment import firing_rates, peak_rates, thresholds
@@ -86,6 +86,9 @@ MAX_KNOT_INTERVALS = 8000
 #: Most unit bins of :func:`estimate_drive` (the interval Functions grow with the bins: 64 bins took
 #: 22 s on TA_35_D, a per-unit 400 went past 13 GB). ``DriveModel`` itself takes any number.
 MAX_BINS = 64
+#: Largest ``n_bins`` argument (more bins than units: one per unit; the largest pool has 1e5 units,
+#: ``anatomy.n_units``); the bins actually built are at most :data:`MAX_BINS`.
+MAX_BINS_ARG = 100000
 #: A record must start at rest: its low-passed force at t0 within this fraction of its peak.
 REST_FRACTION = 0.1
 #: The force may exceed the model's MVC (E = 100 %) by this factor (noise, filtering) and no more.
@@ -159,8 +162,7 @@ class DriveModel:
         if self.units.size == 0:
             raise InputError("known", "every unit of the muscle is known: nothing to estimate",
                              f"fewer than {N} known units")
-        if not (isinstance(n_bins, (int, np.integer)) and n_bins >= 1):
-            raise InputError("n_bins", f"{n_bins!r}", "an integer >= 1")
+        n_bins = check_int("n_bins", n_bins, 1, MAX_BINS_ARG)
         self.bins = np.array_split(self.units, min(int(n_bins), self.units.size))
         self.n = len(self.bins)
         self.share = muscle.share

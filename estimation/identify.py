@@ -46,7 +46,7 @@ import numpy as np
 import neuromech as nm
 from neuromech import scheme
 from neuromech.config import dump_parameters
-from neuromech.errors import InputError, at_least, finite_real
+from neuromech.errors import MAX_SEED, InputError, at_least, check_int, finite_real
 from neuromech.metrics import nrmse
 from neuromech.mechanics import rest_strain
 from neuromech.parameters import SCHEMA, TYPES, Parameters
@@ -584,10 +584,8 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     for b in (bounds or {}):
         if b not in shorts:
             raise InputError(f"bounds.{b}", "not among the identified parameters", ", ".join(shorts))
-    if isinstance(multistart, bool) or not (isinstance(multistart, (int, np.integer)) and 0 <= multistart <= MAX_MULTISTART):
-        raise InputError("multistart", f"{multistart!r}", f"an integer in [0, {MAX_MULTISTART}]")
-    if isinstance(seed, bool) or not (isinstance(seed, (int, np.integer)) and seed >= 0):
-        raise InputError("seed", f"{seed!r}", "an integer >= 0")
+    multistart = check_int("multistart", multistart, 0, MAX_MULTISTART)
+    seed = check_int("seed", seed, 0, MAX_SEED)
     # the scheme's Stormer-Verlet strain steps need omega dt < 2 (omega^2 = (k_s1 + 2 k_max) / m)
     # everywhere inside the bounds: the stiffest, lightest corner
     worst = {k: flat[PARAMETERS[k]] for k in ("k_s1", "k_max", "mass")}

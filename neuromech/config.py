@@ -53,7 +53,7 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from . import parameters as _params
 from .anatomy import Muscle
-from .errors import InputError
+from .errors import MAX_SEED, InputError
 from .parameters import INF, Field, Parameters, load_preset, parse_assignment
 from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
 from .result import Result
@@ -94,7 +94,7 @@ _SIM_FIELDS = {
 _TIME0 = Field(float, 0.0, INF)                       # a time >= 0, s
 _TIME_POS = Field(float, 0.0, INF, lo_open=True)     # a time > 0, s
 _NUMBER = Field(float)                                # any finite number
-_SEED = Field(int, 0, INF, doc="random seed of the inter-spike-interval jitter")
+_SEED = Field(int, 0, MAX_SEED, doc="random seed of the inter-spike-interval jitter (32-bit)")
 
 
 # ----------------------------------------------------------------------------- helpers

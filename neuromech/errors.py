@@ -6,8 +6,28 @@ import numbers
 def finite_real(v) -> bool:
     """``v`` is a finite real number (numpy scalars included; booleans, numpy's too, are not): the
     first check of every numeric argument before its range is checked."""
-    return (isinstance(v, numbers.Real) and not isinstance(v, bool) and type(v).__name__ != "bool_"
-            and math.isfinite(v))
+    if not (isinstance(v, numbers.Real) and not isinstance(v, bool) and type(v).__name__ != "bool_"):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:   # an int past float's range (10**400)
+        return False
+
+
+#: Every integer setting has a documented range (issue 13): values past 2^31 used to be cut to 32
+#: bits on their way to IPOPT or C. Seeds: 32-bit (numpy's SeedSequence takes any, SALib and
+#: scipy's samplers 32-bit ones; one range for all).
+MAX_SEED = 2**32 - 1
+
+
+def check_int(field: str, value, lo: int, hi: int) -> int:
+    """``value`` as an int in ``[lo, hi]`` (Python or numpy integers; booleans and floats are
+    refused), else a one-line InputError naming ``field`` and the range."""
+    if isinstance(value, bool) or type(value).__name__ == "bool_" or not isinstance(value, numbers.Integral):
+        raise InputError(field, f"expected an integer, got {value!r}", f"an integer in [{lo}, {hi}]")
+    if not lo <= int(value) <= hi:
+        raise InputError(field, f"{value} out of range", f"an integer in [{lo}, {hi}]")
+    return int(value)
 
 
 class InputError(ValueError):

@@ -64,6 +64,8 @@ class Field:
         # numpy scalars are numbers too (numbers.Real); booleans, numpy's included, are not
         if isinstance(value, bool) or type(value).__name__ == "bool_" or not isinstance(value, numbers.Real):
             raise InputError(key, f"expected a number, got {value!r}", self.allowed())
+        if isinstance(value, numbers.Integral) and abs(int(value)) > 2**1000:   # float() would overflow
+            raise InputError(key, f"integer of {len(str(abs(int(value))))} digits out of range", self.allowed())
         if self.kind is int:
             if not math.isfinite(value) or float(value) != int(value):
                 raise InputError(key, f"expected an integer, got {value!r}", self.allowed())
@@ -304,9 +306,19 @@ class Parameters(dict):
 MAX_TOML_DEPTH = 32
 
 
+#: TOML integers are 64-bit (the TOML spec); tomllib reads any length, and a 400-digit one used
+#: to overflow deep inside (``float(10**400)``): refused where it is parsed.
+TOML_INT_RANGE = (-2**63, 2**63 - 1)
+
+
 def check_depth(value: Any, field: str, limit: int = MAX_TOML_DEPTH) -> None:
     """One-line InputError naming the key whose value nests tables/arrays deeper than ``limit``
-    (walked without recursion, so that any depth is refused, not a RecursionError)."""
+    (walked without recursion, so that any depth is refused, not a RecursionError), or holds an
+    integer outside TOML's 64 bits."""
+    def name(where):
+        shown = where if len(where) <= 60 else where[:57] + "..."
+        return f"{field} {shown}".strip() if shown else field
+
     stack = [(value, 0, "")]
     while stack:
         v, depth, where = stack.pop()
@@ -315,11 +327,12 @@ def check_depth(value: Any, field: str, limit: int = MAX_TOML_DEPTH) -> None:
         elif isinstance(v, (list, tuple)):
             children = [(f"{where}[{j}]", c) for j, c in enumerate(v)]
         else:
+            if isinstance(v, int) and not isinstance(v, bool) and not TOML_INT_RANGE[0] <= v <= TOML_INT_RANGE[1]:
+                raise InputError(name(where), f"integer of {len(str(abs(v)))} digits out of range",
+                                 "a 64-bit integer (TOML), [-2^63, 2^63 - 1]")
             continue
         if depth >= limit:
-            shown = where if len(where) <= 60 else where[:57] + "..."
-            raise InputError(f"{field} {shown}".strip() if shown else field,
-                             f"tables/arrays nested deeper than {limit} levels",
+            raise InputError(name(where), f"tables/arrays nested deeper than {limit} levels",
                              f"at most {limit} levels")
         stack.extend((c, depth + 1, w) for w, c in children)
 

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from .anatomy import Muscle
-from .errors import InputError, finite_real
+from .errors import MAX_SEED, InputError, check_int, finite_real
 from .parameters import Parameters
 from .spikes import SpikeTrains
 
@@ -173,8 +173,7 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
     """
     if not (finite_real(duration_s) and duration_s > 0):
         raise InputError("simulation.duration_s", f"{duration_s!r} <= 0 or not finite", "> 0 s")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("input.seed", f"{seed!r}", "an integer >= 0")
+    seed = check_int("input.seed", seed, 0, MAX_SEED)
     v = params["voluntary"]
     rte = thresholds(muscle.n_units, v["a"], v["RR_percent"])
     pfr = peak_rates(rte, v["PFR_1_Hz"], v["PFRD_Hz"])

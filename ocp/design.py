@@ -107,7 +107,7 @@ import numpy as np
 
 from neuromech import scheme
 from neuromech.anatomy import Muscle
-from neuromech.errors import InputError, SolverError
+from neuromech.errors import InputError, SolverError, check_int
 from neuromech.mechanics import MechanicsParams
 from neuromech.metrics import nrmse
 from neuromech.parameters import Parameters
@@ -144,6 +144,14 @@ class PulseTrain:
         return self.onset_s + np.arange(self.n_pulses) / self.frequency_Hz
 
 
+#: Ranges of the integer solver settings (checked before any work; IPOPT reads 32-bit ints, and a
+#: value past 2^31 used to wrap silently): max_iter: 1e6 iterations is hours for the largest
+#: designs (IPOPT's default is 3000); acceptable_iter: IPOPT's default 15; timing_rounds: each round
+#: is a whole solve; print_level: IPOPT's 0..12.
+INT_RANGES = {"max_iter": (0, 10**6), "acceptable_iter": (1, 10**4), "timing_rounds": (1, 1000),
+              "print_level": (0, 12)}
+
+
 @dataclass(frozen=True)
 class SolverOptions:
     """IPOPT and surrogate settings.
@@ -163,7 +171,9 @@ class SolverOptions:
     term, 15, 1e-6). Free timing only: ``timing_sharpness`` replaces ``sharpness`` (|eps_dot| and
     omega), ``activation_width`` rounds the eq-6 switch (fraction of U_c; None: exact placement),
     ``timing_ramp`` is the width of the objective windows' ramps in steps (see the module docstring).
-    Other settings: :class:`ocp.model.SurrogateOptions`."""
+    Other settings: :class:`ocp.model.SurrogateOptions`. Integer settings and their ranges:
+    :data:`INT_RANGES` (``max_iter`` [0, 1e6], ``acceptable_iter`` [1, 1e4], ``timing_rounds``
+    [1, 1000], ``print_level`` [0, 12], IPOPT's own)."""
 
     hessian: str | None = None
     max_iter: int = 100
@@ -189,8 +199,11 @@ class SolverOptions:
             raise InputError("solver.transcription", f"unknown {self.transcription!r}", ", ".join(TRANSCRIPTIONS))
         if self.hessian is not None and self.hessian not in HESSIANS:
             raise InputError("solver.hessian", f"unknown {self.hessian!r}", ", ".join(HESSIANS))
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, (int, np.integer)) or self.max_iter < 0:
-            raise InputError("solver.max_iter", f"{self.max_iter!r}", "an integer >= 0")
+        for k, (lo, hi) in INT_RANGES.items():   # IPOPT takes 32-bit ints: ranges well inside
+            v = getattr(self, k)
+            if v is None and k == "acceptable_iter":
+                continue
+            check_int(f"solver.{k}", v, lo, hi)
         for k in ("tol", "acceptable_tol", "acceptable_obj_change_tol"):
             v = getattr(self, k)
             if v is None and k == "acceptable_obj_change_tol":
@@ -203,12 +216,6 @@ class SolverOptions:
                 continue
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and v >= 0):
                 raise InputError(f"solver.{k}", f"{v!r} < 0 or not finite", ">= 0")
-        for k in ("timing_rounds", "acceptable_iter"):
-            v = getattr(self, k)
-            if v is None and k == "acceptable_iter":
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InputError(f"solver.{k}", f"{v!r}", "an integer >= 1")
         mw = self.membership_width
         if mw is not None and not (isinstance(mw, (int, float)) and not isinstance(mw, bool) and np.isfinite(mw)
                                    and 0 < mw < 1):
@@ -218,9 +225,6 @@ class SolverOptions:
             raise InputError("solver.activation_width", f"{a!r} out of range", "(0, 1) or None")
         if self.dt_s is not None and not (isinstance(self.dt_s, (int, float)) and np.isfinite(self.dt_s) and 0 < self.dt_s <= 0.01):
             raise InputError("solver.dt_s", f"{self.dt_s!r} out of range", "(0, 0.01] s")
-        if isinstance(self.print_level, bool) or not isinstance(self.print_level, (int, np.integer)) \
-                or not 0 <= self.print_level <= 12:
-            raise InputError("solver.print_level", f"{self.print_level!r}", "an integer in [0, 12]")
 
     def resolved(self, free_timing: bool) -> "SolverOptions":
         """The defaults that depend on whether the pulse times are free (None fields): fixed timing:

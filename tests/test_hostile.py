@@ -128,3 +128,82 @@ def test_moderate_nesting_is_refused_by_name_not_deep_inside(tmp_path, capsys):
     out = tmp_path / "o.csv"
     line = refused(capsys, [out], "simulate", cfg, "-o", out)
     assert "mechanics.F_max_N" in line or "parameters.mechanics" in line
+
+
+# ----------------------------------------------------------------------------- 2. integer overflow
+
+VOLUNTARY = SIM.replace("""kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]""",
+                        """kind = "voluntary"
+drive = { shape = "points", time_s = [0.0, 0.1], percent = [0.0, 50.0] }""")
+
+
+@pytest.mark.parametrize("key, value", [
+    ("solver.max_iter", 4294967299), ("solver.max_iter", 2**63), ("solver.max_iter", 10**6 + 1),
+    ("solver.acceptable_iter", 2**31), ("solver.timing_rounds", 2**32 + 6), ("solver.print_level", 2**32),
+    ("pulses.n_pulses", 2**32 + 4),
+])
+def test_design_fes_integer_settings_have_ranges(tmp_path, capsys, key, value):
+    d = tmp_path / "d.toml"
+    d.write_text(DESIGN)
+    out = tmp_path / "s.csv"
+    line = refused(capsys, [out, tmp_path / "s_forces.csv", tmp_path / "s.png"],
+                   "design-fes", d, "-o", out, "--set", f"{key}={value}", field=key)
+    assert "allowed" in line
+
+
+def test_seeds_are_32_bit(tmp_path, capsys):
+    out = tmp_path / "o.csv"
+    cfg = tmp_path / "v.toml"
+    cfg.write_text(VOLUNTARY)
+    refused(capsys, [out], "simulate", cfg, "-o", out, "--set", f"input.seed={2**32}", field="input.seed")
+    assert run(capsys, "simulate", cfg, "-o", out, "--set", f"input.seed={2**32 - 1}")[0] == 0
+    out.unlink()
+    # identify: checked before the record is read (here it does not even exist)
+    refused(capsys, [out], "identify", tmp_path / "nope.csv", "--muscle", cfg, "--params", "F_max",
+            "-o", out, "--seed", str(2**40), field="--seed")
+    refused(capsys, [out], "identify", tmp_path / "nope.csv", "--muscle", cfg, "--params", "F_max",
+            "-o", out, "--multistart", str(2**40), field="--multistart")
+    refused(capsys, [out], "estimate-drive", tmp_path / "nope.csv", "--muscle", cfg,
+            "-o", out, "--bins", str(2**40), field="--bins")
+    st = tmp_path / "st.toml"
+    st.write_text(f"seed = {2**40}\n" + STUDY)
+    refused(capsys, [tmp_path / "res"], "study", st, "-o", tmp_path / "res", field="seed")
+
+
+def test_api_integer_ranges():
+    import neuromech as nm
+    from neuromech.errors import InputError
+    from ocp import SolverOptions
+
+    for kw, field in (({"max_iter": 2**40}, "solver.max_iter"), ({"acceptable_iter": 2**40}, "solver.acceptable_iter"),
+                      ({"timing_rounds": 2**40}, "solver.timing_rounds")):
+        with pytest.raises(InputError) as e:
+            SolverOptions(**kw).check()
+        assert e.value.field == field
+    p = nm.load_preset("fusion_M1", {"anatomy.n_units": 10})
+    m = nm.Muscle.from_parameters(p)
+    with pytest.raises(InputError) as e:
+        nm.voluntary_spike_trains(m, nm.Drive.ramp_plateau_ramp(50), p, 1.0, seed=2**32)
+    assert e.value.field == "input.seed"
+
+
+def test_integers_past_64_bits_are_refused_where_parsed(tmp_path, capsys):
+    big = 10**400   # tomllib reads it; float(big) used to raise OverflowError deep inside
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM)
+    out = tmp_path / "o.csv"
+    for key in ("anatomy.n_units", "mechanics.F_max_N", "simulation.duration_s"):
+        refused(capsys, [out], "simulate", cfg, "-o", out, "--set", f"{key}={big}", field=key)
+    cfg.write_text(SIM.replace("duration_s = 0.1\n", f"duration_s = {big}\n"))
+    refused(capsys, [out], "simulate", cfg, "-o", out, field="simulation.duration_s")
+    d = tmp_path / "d.toml"
+    d.write_text(DESIGN)
+    for key in ("pulses.frequency_Hz", "solver.tol"):
+        refused(capsys, [out], "design-fes", d, "-o", out, "--set", f"{key}={big}", field=key)
+    import neuromech as nm
+    from neuromech.errors import InputError
+
+    with pytest.raises(InputError, match="mechanics.F_max_N"):
+        nm.load_preset("fusion_M1", {"mechanics.F_max_N": big})
+
