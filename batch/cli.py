@@ -66,6 +66,9 @@ def _cmd_study(args) -> int:
     from .runner import run_study
     from .study import load_study
 
+    from neuromech.cli import check_output_dir
+
+    check_output_dir(args.output, "-o")   # before the study is read (its check may take a while)
     t0 = time.perf_counter()
     study = load_study(args.study, progress=not args.no_progress)
     summary = run_study(study, args.output, workers=args.workers, scheduler=args.scheduler,

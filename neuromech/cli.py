@@ -12,6 +12,7 @@ anything is written; a failed simulation exits with code 1. No traceback for eit
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import tempfile
 import sys
@@ -67,14 +68,38 @@ def _check_writable(real: Path, shown, option: str) -> None:
         raise InputError(option, f"{shown}: cannot write in {ancestor} ({e.strerror or e})", "a writable folder") from None
 
 
+def _check_resolvable(p: Path, shown, option: str, allowed: str) -> None:
+    """The path resolves: no NUL byte, no symbolic-link loop on the way, no regular file used as
+    a folder (``file.txt/out.csv``); a missing path is fine (outputs create it)."""
+    if "\0" in str(p):
+        raise InputError(option, f"{shown!r}: a NUL byte in the path", allowed)
+    try:
+        os.stat(p)
+    except FileNotFoundError:
+        return
+    except OSError as e:
+        if e.errno == errno.ELOOP:
+            raise InputError(option, f"{shown}: a loop of symbolic links", allowed) from None
+        if e.errno == errno.ENOTDIR:
+            raise InputError(option, f"{shown}: a part of the path is not a directory (a file)", allowed) from None
+        if e.errno == errno.ENAMETOOLONG:
+            raise InputError(option, f"{str(shown)[:60]}...: path too long", allowed) from None
+        raise InputError(option, f"{shown}: {e.strerror or e}", allowed) from None
+
+
 def check_output(path: str | os.PathLike, option: str) -> Path:
     """Refuse an output path that cannot be written, before any simulation runs (shared by every
-    subcommand; ``option`` names the flag in the one-line error). An existing device or pipe
-    (``/dev/null``) is accepted: it is written through (:func:`neuromech.result.atomic_write`)."""
+    subcommand; ``option`` names the flag in the one-line error): empty, a NUL byte, a name too
+    long, a symbolic-link loop, under a regular file, a folder, in a folder that is not writable
+    (``os.access``, then a probe file: root passes every permission check, not a read-only mount).
+    An existing device or pipe (``/dev/null``) is accepted: it is written through
+    (:func:`neuromech.result.atomic_write`)."""
     p = Path(path)
     if not str(path).strip():
         raise InputError(option, "empty path", "a file path")
-    _check_name_lengths(p, option)
+    if "\0" not in str(path):
+        _check_name_lengths(p, option)
+    _check_resolvable(p, path, option, "a file path")
     if p.is_dir():
         raise InputError(option, f"{path}: is a directory", "a file path")
     if p.exists() and not p.is_file():
@@ -90,7 +115,9 @@ def check_output_dir(path: str | os.PathLike, option: str) -> Path:
     p = Path(path)
     if not str(path).strip():
         raise InputError(option, "empty path", "a folder path")
-    _check_name_lengths(p, option)
+    if "\0" not in str(path):
+        _check_name_lengths(p, option)
+    _check_resolvable(p, path, option, "a folder path")
     if p.exists() and not p.is_dir():
         raise InputError(option, f"{path}: not a directory", "a folder path")
     _check_writable(Path(os.path.realpath(p)) / "x", path, option)  # files go inside it
@@ -109,11 +136,11 @@ def check_plot_format(path: Path, option: str = "--plot") -> None:
 
 
 def _same_file(a: Path, b: Path) -> bool:
-    if a.resolve() == b.resolve():
-        return True
     try:
+        if a.resolve() == b.resolve():
+            return True
         return a.exists() and b.exists() and os.path.samefile(a, b)  # hard links too
-    except OSError:
+    except (OSError, RuntimeError, ValueError):   # a link loop, a NUL byte: not the same file
         return False
 
 

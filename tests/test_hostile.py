@@ -207,3 +207,68 @@ def test_integers_past_64_bits_are_refused_where_parsed(tmp_path, capsys):
     with pytest.raises(InputError, match="mechanics.F_max_N"):
         nm.load_preset("fusion_M1", {"mechanics.F_max_N": big})
 
+
+# ----------------------------------------------------------------------------- 4. bad output paths
+
+def _bad_paths(tmp_path):
+    (tmp_path / "la").symlink_to(tmp_path / "lb")
+    (tmp_path / "lb").symlink_to(tmp_path / "la")
+    (tmp_path / "regular").write_text("x")
+    (tmp_path / "folder").mkdir()
+    return {"loop": tmp_path / "la", "under_loop": tmp_path / "la" / "x.csv",
+            "directory": tmp_path / "folder", "under_file": tmp_path / "regular" / "x.csv",
+            "nul": str(tmp_path / "a\0b.csv")}
+
+
+@pytest.mark.parametrize("kind", ["loop", "under_loop", "directory", "under_file", "nul"])
+def test_bad_output_paths_of_every_command(tmp_path, capsys, kind):
+    bad = _bad_paths(tmp_path)[kind]
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM)
+    good = tmp_path / "good.csv"
+    d = tmp_path / "d.toml"
+    d.write_text(DESIGN)
+    rec = tmp_path / "f.csv"
+    rec.write_text("time_s,force_N\n" + "".join(f"{j * 0.01},{j}\n" for j in range(50)))
+    st = tmp_path / "st.toml"
+    st.write_text(STUDY)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    cases = [
+        (["simulate", cfg, "-o", bad], "-o"),
+        (["simulate", cfg, "-o", good, "--plot", bad], "--plot"),
+        (["design-fes", d, "-o", bad], "-o"),
+        (["design-fes", d, "-o", good, "--forces", bad], "--forces"),
+        (["design-fes", d, "-o", good, "--plot", bad], "--plot"),
+        (["estimate-drive", rec, "--muscle", cfg, "-o", bad], "-o"),
+        (["estimate-drive", rec, "--muscle", cfg, "-o", good, "--rates", bad], "--rates"),
+        (["estimate-drive", rec, "--muscle", cfg, "-o", good, "--plot", bad], "--plot"),
+        (["identify", rec, "--muscle", cfg, "--params", "F_max", "-o", bad], "-o"),
+        (["identify", rec, "--muscle", cfg, "--params", "F_max", "-o", good, "--csv", bad], "--csv"),
+        (["calibrate-thresholds", "--muscle", "tibialis", "--target", "TA", "-o", bad], "-o"),
+        (["reproduce", "recruitment", "--out", bad], "--out"),
+        (["study", st, "-o", bad], "-o"),
+    ]
+    for argv, field in cases:
+        if kind == "directory" and argv[0] in ("reproduce", "study"):
+            continue   # a folder is what they want
+        refused(capsys, [good], *argv, field=field)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before   # nothing written anywhere
+
+
+def test_unwritable_output_folder(tmp_path, capsys, monkeypatch):
+    # the tests run as root, whom permissions do not stop: the check asks os.access first (what a
+    # user would meet), then tries a file for real (read-only mounts stop root too)
+    import os
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == ro else real_access(p, mode, **kw))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM)
+    st = tmp_path / "st.toml"
+    st.write_text(STUDY)
+    for argv in (["simulate", cfg, "-o", ro / "o.csv"], ["simulate", cfg, "-o", ro / "new" / "o.csv"],
+                 ["study", st, "-o", ro / "res"], ["reproduce", "recruitment", "--out", ro / "res"]):
+        assert "not writable" in refused(capsys, [ro / "o.csv", ro / "new", ro / "res"], *argv)
+    assert list(ro.iterdir()) == []
