@@ -16,7 +16,7 @@ Quick start::
     result.to_csv("force.csv"); result.plot("force.png")
 """
 from .anatomy import Muscle
-from .errors import InputError, SolverError
+from .errors import InputError, PhysicalDomainError, SolverError
 from .parameters import TYPES, Parameters, list_presets, load_preset
 from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
 from .result import Result
@@ -24,7 +24,7 @@ from .simulate import simulate
 from .spikes import SpikeTrains
 
 __all__ = [
-    "Muscle", "InputError", "SolverError", "TYPES", "Parameters", "list_presets", "load_preset",
+    "Muscle", "InputError", "PhysicalDomainError", "SolverError", "TYPES", "Parameters", "list_presets", "load_preset",
     "Drive", "Stimulation", "Train", "voluntary_spike_trains", "Result", "simulate", "SpikeTrains",
     "simulate_twitch",
 ]

@@ -45,6 +45,12 @@ class InputError(ValueError):
         super().__init__(msg)
 
 
+class PhysicalDomainError(InputError):
+    """A run whose state left the physical domain (the muscle shorter than zero length, a NaN or
+    an infinity in an output): the inputs, though each in its range, do not make a muscle. One
+    line naming the quantity and the time; the CLI exits 2 and writes nothing (an InputError)."""
+
+
 class SolverError(RuntimeError):
     """A numerical solver failed; carries its status."""
 

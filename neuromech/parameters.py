@@ -88,6 +88,10 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
+#: Widest eq-1 slope a: e * 99 (RR_percent < 99 %), see the schema.
+VOLUNTARY_A_MAX = math.e * 99.0
+
+
 def _pos(doc: str = "", hi: float = INF) -> Field:
     return Field(float, 0.0, hi, lo_open=True, doc=doc)
 
@@ -107,17 +111,31 @@ def _schema() -> dict[str, Field]:
                                                  "(Fuglevand) or 'caillet' (literature TA forces, "
                                                  "11.2-fold per (sub-)muscle)"),
         "anatomy.mean_innervation_ratio": Field(float, 1.0, 1e7, doc="mean fibres per unit"),
-        "mechanics.F_max_N": _pos("maximal muscle force", hi=1e6),
-        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e9),
-        "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e9),
-        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e6),
-        "mechanics.mass_kg": _pos("muscle mass", hi=1e3),
-        "mechanics.L_c0_m": _pos("optimal muscle length", hi=10.0),
-        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0", hi=10.0),
+        # Physical ranges (issue 13: the old ones, e.g. F_max 1e6 N, let a run end with a negative
+        # muscle length and report success). Where the upper ends come from:
+        # F_max: the strongest human muscles develop 5-10 kN (quadriceps ~8 kN: PCSA ~180 cm^2 x
+        #   ~0.45 MPa specific tension; Table 5's quadriceps 1 kN); 2e4 N leaves a factor 2.
+        # k_max, k_s1: whole-muscle active and tendon stiffnesses are 1e4-1e6 N/m (presets 1e4-1.2e5;
+        #   human Achilles tendon ~2e5-1e6 N/m): 1e7 N/m.
+        # lambda: the presets' 19 kg/s; 1e4 kg/s (a tendon time constant lambda / k_s1 >= 1 ms).
+        # mass: human muscles weigh < 2 kg (quadriceps heads, gluteus maximus): 50 kg.
+        # L_c0, L_c^0: the longest human muscle (sartorius) is ~0.5 m: 2 m.
+        # Within these ranges a combination can still leave the physical domain (e.g. F_max 1e4 N on
+        # the quadriceps' 4e4 N/m tendon shortens the muscle past zero length): the run checks it
+        # (neuromech.simulate: PhysicalDomainError).
+        "mechanics.F_max_N": _pos("maximal muscle force (<= 2x the strongest human muscle)", hi=2e4),
+        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e7),
+        "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e7),
+        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e4),
+        "mechanics.mass_kg": _pos("muscle mass", hi=50.0),
+        "mechanics.L_c0_m": _pos("optimal muscle length", hi=2.0),
+        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0", hi=2.0),
         "mechanics.a": _nonneg("velocity contribution (eq 23)", hi=1e3),
         "mechanics.b": _pos("force-length scale (eq 25)", hi=1e3),
         "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)", hi=1e3),
-        "voluntary.a": _pos("slope of the threshold function (eq 1)"),
+        # eq 1 increases along the pool (the size principle) only while a <= e RR (d/dx of
+        # a x (RR/a)^x at x = 1 >= 0); checked against RR in validate(); e * 99 is the widest
+        "voluntary.a": _pos("slope of the threshold function (eq 1), <= e RR_percent", hi=VOLUNTARY_A_MAX),
         # RR < 100: eq 2's gain divides by 100 % - RTE; rates below 500 Hz (the refractory period)
         "voluntary.RR_percent": Field(float, 0.0, 99.0, lo_open=True, doc="recruitment range, % MVC"),
         "voluntary.Fr_min_Hz": _pos("minimal firing rate", hi=500.0),
@@ -128,10 +146,12 @@ def _schema() -> dict[str, Field]:
         "calcium.tau_D_s": _nonneg("calcium release delay", hi=1.0),
         "calcium.relaxed_tolerance_umol_per_L": _pos("eq 8 tolerance"),
         "twitch.scale_by_fibres": Field(bool),
-        "stimulation.i_max_mA": _pos("maximal intensity of the stimulator"),
-        "stimulation.pw_max_us": _pos("maximal pulse width of the stimulator"),
-        "stimulation.c1": _pos("plateau of the recruitment curve (eq 3-4)"),
-        "stimulation.c2": _pos("slope of the recruitment curve"),
+        # stimulators: transcutaneous ones deliver up to 100-150 mA and 50-1000 us pulses
+        "stimulation.i_max_mA": _pos("maximal intensity of the stimulator", hi=200.0),
+        "stimulation.pw_max_us": _pos("maximal pulse width of the stimulator", hi=1e4),
+        # eq 3-4: c1 ~ 1 (the paper 1.15: the recruited fraction saturates), c2 ~ 10 (8.12)
+        "stimulation.c1": _pos("plateau of the recruitment curve (eq 3-4)", hi=10.0),
+        "stimulation.c2": _pos("slope of the recruitment curve", hi=1e3),
         "stimulation.c3": Field(float, -10.0, 10.0, doc="inflection point of the recruitment curve"),
         "simulation.dt_s": _pos("integration step", hi=0.01),
     }
@@ -267,6 +287,11 @@ class Parameters(dict):
                                  "set the sub-muscles' n_units instead")
         elif "anatomy" in self and "n_units" not in self["anatomy"] and "table" not in self["anatomy"]:
             raise InputError("anatomy.n_units", "missing (or give anatomy.submuscles)")
+        vol = self.get("voluntary", {})
+        if "a" in vol and "RR_percent" in vol and vol["a"] > math.e * vol["RR_percent"] * (1 + 1e-12):
+            raise InputError("voluntary.a", f"{vol['a']:g} > e RR_percent = {math.e * vol['RR_percent']:.4g}: eq 1's "
+                             "thresholds would not increase along the pool (size principle)",
+                             f"(0, {math.e * vol['RR_percent']:.4g}]")
         fr = self.get("anatomy", {}).get("type_fractions")
         if fr is not None:
             missing = [t for t in TYPES if t not in fr]

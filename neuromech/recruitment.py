@@ -28,8 +28,12 @@ MAX_SPIKES = 1e8   # 1.6 GB of (unit, time) pairs
 
 def thresholds(n_units: int, a: float, RR_percent: float) -> np.ndarray:
     """RTE_i of eq 1 (% MVC), i = 1..N; RTE_N = RR. Shape (N,)."""
-    i = np.arange(1, n_units + 1, dtype=float)
-    return (a * i / n_units) * np.exp(i * np.log(RR_percent / a) / n_units)
+    # in log space: a * i overflowed for a near 1e308 (inf * 0 = NaN thresholds, nothing recruited)
+    x = np.arange(1, n_units + 1, dtype=float) / n_units
+    log_a, log_rr = np.log(float(a)), np.log(float(RR_percent))
+    rte = np.exp(log_a + np.log(x) + x * (log_rr - log_a))
+    rte[-1] = float(RR_percent)   # exactly RR (x = 1), not within rounding of it
+    return rte
 
 
 def peak_rates(rte: np.ndarray, PFR_1_Hz: float, PFRD_Hz: float) -> np.ndarray:

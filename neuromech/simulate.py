@@ -18,7 +18,7 @@ import numpy as np
 from . import calcium as cal
 from . import kernel, scheme
 from .anatomy import Muscle
-from .errors import InputError, at_least, at_most, finite_real
+from .errors import InputError, PhysicalDomainError, at_least, at_most, finite_real
 from .mechanics import MechanicsParams
 from .parameters import TYPES, Parameters
 from .result import MAX_SAMPLES, Result
@@ -223,17 +223,48 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
             break  # else the polynomial phi_1 left its range: redo with libm's exp
     rec = np.concatenate(records)[: n_steps // rec_every]
     wall = time.perf_counter() - t_wall
-    if not np.all(np.isfinite(rec)):
-        raise FloatingPointError("the simulation produced non-finite values (check the parameter "
-                                 "magnitudes, or reduce simulation.dt_s)")
     res = _result_from_records(rec, groups, muscle, params, dt * rec_every)
     if per_unit:
         res.per_unit = _per_unit(np.array(unit_F).T, np.array(unit_k).T, groups, muscle)
+    check_physical(res)
     res.info.update(scheme="strang-split exponential (neuromech.scheme), fixed step", dt_s=dt,
                     output_dt_s=dt * rec_every, n_groups=groups.n, lumped=lump,
                     n_units=muscle.n_units, n_spikes=int(spikes.times.size),
                     build_s=t_built - t_wall, wall_s=wall, kernel=shape.__dict__)
     return res
+
+
+def check_physical(res: Result) -> None:
+    """Refuse a result whose state left the physical domain, naming the quantity and the first time:
+    a NaN or an infinity in any output, or a muscle length L_c0 (1 + strain) <= 0 (strain <= -1).
+    Inputs each in their range can still combine into such a run (a strong muscle on a soft
+    tendon); it used to be written and reported as a success. :class:`PhysicalDomainError`."""
+    t = res.time_s
+    first = None   # (sample index, quantity, problem)
+    for name, v in list(res.series.items()) + [(f"per_unit.{k}", a) for k, a in (res.per_unit or {}).items()]:
+        v = np.asarray(v, float)
+        bad = ~np.isfinite(v.reshape(-1, v.shape[-1]))   # (1 or N units, T samples)
+        if bad.any():
+            j = int(np.argmax(bad.any(axis=0)))
+            if first is None or j < first[0]:
+                first = (j, name, str(v.reshape(-1, v.shape[-1])[bad[:, j], j][0]))
+    if "strain" in res.series:
+        bad = res.series["strain"] <= -1.0
+        if bad.any():
+            j = int(np.argmax(bad))
+            if first is None or j < first[0]:
+                first = (j, "strain", f"{res.series['strain'][j]:.4g}")
+    if first is None:
+        return
+    j, name, value = first
+    when = f"{t[j]:.6g}" if j < t.size and np.isfinite(t[j]) else "?"
+    if name == "strain":
+        raise PhysicalDomainError("strain", f"{value} at t = {when} s: the muscle length L_c0 (1 + strain) "
+                                  "is <= 0, outside the physical domain",
+                                  "strain > -1: a weaker muscle (mechanics.F_max_N) or a stiffer tendon "
+                                  "(mechanics.k_s1_N_per_m)")
+    raise PhysicalDomainError(name, f"{value} at t = {when} s: not finite (the state left the physical domain)",
+                              "finite values: check the parameter magnitudes, or reduce simulation.dt_s")
 
 
 def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W: np.ndarray,

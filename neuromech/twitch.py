@@ -296,4 +296,8 @@ def simulate_twitch(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
         "n_spikes": int(spikes.times.size), "scale_by_fibres": scale, "method": methods,
         "truncation_rel": TRUNCATION_REL, "wall_s": time.perf_counter() - wall, "n_units": muscle.n_units,
     }
-    return Result("twitch", series, None, info)
+    res = Result("twitch", series, None, info)
+    from .simulate import check_physical
+
+    check_physical(res)   # a NaN or an infinity anywhere: PhysicalDomainError, never written
+    return res

@@ -201,7 +201,7 @@ def test_failing_sample_is_recorded_and_the_others_complete(tmp_path, monkeypatc
     summary = run(load_study(write(tmp_path, UNSTABLE_SAMPLE)), tmp_path / "out", chunk_size=3)
     rows = read_table(tmp_path / "out" / "results.csv")
     assert [r["status"] for r in rows] == ["ok", "error", "ok"]
-    assert rows[1]["error"].startswith("FloatingPointError: the simulation produced non-finite values")
+    assert rows[1]["error"].startswith("PhysicalDomainError: ")   # left the physical domain (issue 13)
     assert rows[1]["plateau_mean_force_N"] == ""  # no value, not a made-up one
     assert float(rows[0]["plateau_mean_force_N"]) > 0 and float(rows[2]["plateau_mean_force_N"]) > 0
     assert summary["complete"] and summary["n_failed"] == 1
@@ -448,12 +448,12 @@ def _random(params: str) -> str:
 @pytest.mark.parametrize("text, message", [
     (_grid('"mechanics.F_maxx_N" = [1.0]'), r"unknown parameter 'mechanics.F_maxx_N' \(allowed: known here: .*mechanics.F_max_N"),
     (_grid('"twitch.scale_by_fibres" = [1.0]'), "not a numeric parameter"),
-    (_grid('"mechanics.mass_kg" = [0.5, -0.1]'), r"mass_kg\[1\]: -0.1 out of range \(allowed: \(0, 1000\]\)"),
+    (_grid('"mechanics.mass_kg" = [0.5, -0.1]'), r"mass_kg\[1\]: -0.1 out of range \(allowed: \(0, 50\]\)"),
     (_grid('"anatomy.n_units" = [30, 40.5]'), "expected an integer"),
     (_grid('"mechanics.mass_kg" = { min = 0.6, max = 0.4, n = 3 }'), "min = 0.6 is not below max = 0.4"),
     (_random('"mechanics.mass_kg" = { distribution = "uniform", min = 0.6, max = 0.4 }'), "min = 0.6 is not below max = 0.4"),
     (_random('"mechanics.mass_kg" = { distribution = "normal", mean = 0.5, std = 0.1 }'),
-     r"a normal distribution can give any value below 0 \(unbounded\) \(allowed: \(0, 1000\]: add min"),
+     r"a normal distribution can give any value below 0 \(unbounded\) \(allowed: \(0, 50\]: add min"),
     (_random('"mechanics.mass_kg" = { distribution = "normal", mean = 0.5, std = 0.1, min = 0.0 }'),
      "can give 0, outside the parameter's range"),
     (_random('"anatomy.type_fractions.S" = { distribution = "lognormal", median = 0.3, sigma = 0.2 }'),

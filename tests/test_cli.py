@@ -366,7 +366,7 @@ def test_presets_keys(capsys):
     code, out, _ = run(capsys, "presets", "--keys")
     assert code == 0
     line = next(l for l in out.splitlines() if l.startswith("mechanics.F_max_N "))
-    assert "(0, 1e+06]" in line and "maximal muscle force" in line
+    assert "(0, 20000]" in line and "maximal muscle force" in line
     assert "anatomy.type_fractions.S" in out and "anatomy.submuscles[].n_units" in out
 
 
@@ -461,7 +461,7 @@ def test_subprocess_simulate_and_error(tmp_path):
                                      "--set", "mechanics.F_max_N=-5"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert r.stderr == "neuromech: error: mechanics.F_max_N: -5.0 out of range (allowed: (0, 1e+06])\n"
+    assert r.stderr == "neuromech: error: mechanics.F_max_N: -5.0 out of range (allowed: (0, 20000])\n"
     assert not bad.exists()
 
 

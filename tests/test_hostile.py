@@ -272,3 +272,73 @@ def test_unwritable_output_folder(tmp_path, capsys, monkeypatch):
                  ["study", st, "-o", ro / "res"], ["reproduce", "recruitment", "--out", ro / "res"]):
         assert "not writable" in refused(capsys, [ro / "o.csv", ro / "new", ro / "res"], *argv)
     assert list(ro.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- 7. in-range nonsense
+
+FES = """
+preset = "quadriceps"
+[input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.3, frequency_Hz = 100.0, intensity_mA = 3.15 }]
+[simulation]
+duration_s = 0.35
+"""
+
+
+def test_a_run_leaving_the_physical_domain_stops_with_exit_2(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(FES)
+    out, plot = tmp_path / "o.csv", tmp_path / "o.png"
+    # F_max 1e4 N (a strong human muscle) on the quadriceps' tendon: the muscle would shorten past
+    # zero length (strain -1.34); today's schema allowed it and the run reported success
+    line = refused(capsys, [out, plot], "simulate", cfg, "-o", out, "--plot", plot,
+                   "--set", "mechanics.F_max_N=1e4", field="strain")
+    assert " t = " in line and "length" in line
+    assert not list(tmp_path.glob(".tmp-*"))
+    # and the twitch model of the same config is unaffected (no strain)
+    assert run(capsys, "simulate", cfg, "-o", out, "--model", "twitch", "--set", "mechanics.F_max_N=1e4")[0] == 0
+
+
+def test_unphysical_parameters_are_refused(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(FES)
+    out = tmp_path / "o.csv"
+    for key, value in (("mechanics.F_max_N", "1e6"), ("voluntary.a", "1e308"), ("voluntary.a", "250"),
+                       ("mechanics.mass_kg", "500"), ("mechanics.L_c0_m", "5"), ("stimulation.i_max_mA", "1e5")):
+        line = refused(capsys, [out], "simulate", cfg, "-o", out, "--set", f"{key}={value}", field=key)
+        assert "allowed" in line
+
+
+def test_eq1_does_not_overflow():
+    import numpy as np
+
+    from neuromech.recruitment import thresholds
+
+    for a in (1e-300, 1e-3, 40.0, 1e308):
+        rte = thresholds(500, a, 88.0)
+        assert np.all(np.isfinite(rte)) and np.all(rte > 0), a
+        assert rte[-1] == pytest.approx(88.0)
+    assert thresholds(3, 40.0, 88.0) == pytest.approx(
+        [40 / 3 * (88 / 40) ** (1 / 3), 80 / 3 * (88 / 40) ** (2 / 3), 88.0])
+
+
+def test_api_simulate_never_returns_nonsense():
+    import numpy as np
+
+    import neuromech as nm
+    from neuromech.errors import PhysicalDomainError
+
+    p = nm.load_preset("quadriceps", {"mechanics.F_max_N": 1e4})
+    m = nm.Muscle.from_parameters(p)
+    st = nm.Stimulation.from_trains([nm.Train(onset_s=0.02, duration_s=0.3, frequency_Hz=100.0,
+                                              intensity_mA=3.15)], p)
+    with pytest.raises(PhysicalDomainError) as e:
+        nm.simulate(m, st.spike_trains(m, p), p, 0.35)
+    assert e.value.field == "strain" and isinstance(e.value, nm.InputError)
+    with pytest.raises(nm.InputError, match="voluntary.a"):
+        nm.load_preset("fusion_M1", {"voluntary.a": 1e308})
+    p = p.override({"mechanics.F_max_N": 1000.0})
+    m = nm.Muscle.from_parameters(p)
+    ok = nm.simulate(m, st.spike_trains(m, p), p, 0.35)
+    assert np.all(np.isfinite(ok.force_N)) and ok.series["strain"].min() > -1

@@ -61,8 +61,9 @@ def test_one_unit_and_a_foreign_muscle_are_refused(lit, tmp_path):
     with pytest.raises(nm.InputError, match="^muscle"):     # but not written as the preset's
         fit.to_toml(tmp_path / "x.toml")
     assert not (tmp_path / "x.toml").exists()
-    big = est.fit_threshold_slope(lit.override({"voluntary.a": 1e6}), "TA")
-    assert "n/a" in big.summary()
+    # an a above e RR (eq 1 not increasing along the pool) is no parameter set any more (issue 13)
+    with pytest.raises(nm.InputError, match="voluntary.a"):
+        lit.override({"voluntary.a": 1e6})
 
 
 def test_csv_target_must_cover_the_pool(lit, tmp_path):
@@ -115,11 +116,11 @@ def test_bad_input_is_one_line_error(lit, kw, field):
 
 def test_rate_table_does_not_depend_on_eq1(monkeypatch):
     p = nm.load_preset("tibialis")
-    other = p.override({"voluntary.a": 500.0, "voluntary.RR_percent": 60.0, "voluntary.PFRD_Hz": 3.0,
+    other = p.override({"voluntary.a": 150.0, "voluntary.RR_percent": 60.0, "voluntary.PFRD_Hz": 3.0,
                         "voluntary.Fr_min_Hz": 2.0})
     assert sg._table_key(p, 0) == sg._table_key(other, 0)
     assert sg._table_key(p, 0) != sg._table_key(p.override({"voluntary.PFR_1_Hz": 30.0}), 0)
-    # and the contents agree (a = 500 puts eq 1's thresholds above 100 % for part of the pool)
+    # and the contents agree (a = 150, near the largest eq 1 allows for RR = 60, e RR = 163)
     monkeypatch.setattr(sg, "_TABLE_FRACTIONS", np.array([0.0, 0.5, 1.0]))
     for x, y in zip(sg._tabulate(p, 0), sg._tabulate(other, 0)):
         assert np.array_equal(x, y)
