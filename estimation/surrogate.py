@@ -41,6 +41,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -229,19 +230,21 @@ def rate_table(params: Parameters, seed: int = 0) -> RateTable:
     if key in _TABLES:
         return _TABLES[key]
     path = cache_dir() / f"estimation_rates_{key}.npz"
-    table = None
-    if path.exists():
-        try:
-            z = np.load(path)
-            table = _fit_table(z["rates"], z["ubar"], z["gain"], z["U_r"])
-        except Exception:  # a damaged cache file is recomputed
-            table = None
-    if table is None:
+
+    def build(out: Path) -> None:
         rates, ubar, gain, U_r = _tabulate(params, seed)
-        tmp = path.with_name(f".tmp-{key}-{np.random.default_rng().integers(1 << 30)}.npz")
-        np.savez(tmp, rates=rates, ubar=ubar, gain=gain, U_r=U_r)
-        tmp.replace(path)  # atomic: a concurrent process sees a whole file or none
-        table = _fit_table(rates, ubar, gain, U_r)
+        with open(out, "wb") as f:   # a file object: np.savez would append ".npz" to a path
+            np.savez(f, rates=rates, ubar=ubar, gain=gain, U_r=U_r)
+
+    def load(p: Path) -> RateTable:
+        with np.load(p) as z:
+            return _fit_table(z["rates"], z["ubar"], z["gain"], z["U_r"])
+
+    # written atomically, verified against its recorded size and SHA-256 before use, rebuilt with a
+    # warning when damaged (neuromech.cache)
+    from neuromech import cache
+
+    table = cache.get_or_build(path, build, load)
     _TABLES[key] = table
     return table
 

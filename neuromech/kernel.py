@@ -4,7 +4,8 @@ The per-group and muscle steps of :mod:`scheme` are CasADi SX Functions. This mo
 instruction lists into straight C statements placed inside a loop over units (structure of
 arrays, so the compiler can vectorise it), wraps the time loop of a chunk of ``M`` steps around
 it (spike injection, reductions, recording), compiles it once with gcc and caches the shared
-library on disk, keyed by a hash of the source. The library follows CasADi's external-function
+library on disk, keyed by a hash of the source (written atomically, its size and SHA-256 recorded
+beside it and checked before every load: :mod:`neuromech.cache`). The library follows CasADi's external-function
 ABI and is loaded with ``casadi.external``: the forward path is a CasADi Function call per chunk.
 
 Why not ``map``/``mapaccum`` code generation directly: measured here, CasADi's generated map
@@ -17,14 +18,13 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
-import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 
-from . import scheme
+from . import cache, scheme
 
 #: Columns of the recorded table, per recorded instant.
 RECORD = ("F_c", "F_e", "k_c", "eps", "F_S", "F_FR", "F_FI", "F_FF", "active", "relaxed")
@@ -289,20 +289,21 @@ def get_kernel(shape: KernelShape) -> ca.Function:
         # -march=native: the library is only valid on this kind of CPU, so the CPU is in the key
         key = hashlib.sha256((src + " ".join(CFLAGS) + ca.__version__ + _cpu_id()).encode()).hexdigest()[:20]
         so = cache_dir() / f"nm_{key}.so"
-        if not so.exists():
-            with tempfile.TemporaryDirectory(dir=cache_dir()) as tmp:
-                c = Path(tmp) / "k.c"
-                c.write_text(src)
-                out = Path(tmp) / "k.so"
-                try:
-                    subprocess.run(["gcc", *CFLAGS, str(c), "-o", str(out), "-lm"], check=True,
-                                   capture_output=True, text=True)
-                except FileNotFoundError as exc:  # pragma: no cover
-                    raise RuntimeError("gcc not found: the simulation kernel needs a C compiler") from exc
-                except subprocess.CalledProcessError as exc:  # pragma: no cover
-                    raise RuntimeError(f"compiling the simulation kernel failed: {exc.stderr.strip()[:500]}") from exc
-                os.replace(out, so)  # atomic: a concurrent process sees a whole library or none
-        f = ca.external(name, str(so))
+
+        def build(out: Path) -> None:
+            c = out.with_name("k.c")
+            c.write_text(src)
+            try:
+                subprocess.run(["gcc", *CFLAGS, str(c), "-o", str(out), "-lm"], check=True,
+                               capture_output=True, text=True)
+            except FileNotFoundError as exc:  # pragma: no cover
+                raise RuntimeError("gcc not found: the simulation kernel needs a C compiler") from exc
+            except subprocess.CalledProcessError as exc:  # pragma: no cover
+                raise RuntimeError(f"compiling the simulation kernel failed: {exc.stderr.strip()[:500]}") from exc
+
+        # verified against its recorded size and SHA-256 before dlopen (a truncated library is a
+        # "Bus error" at the first call), built atomically under a lock (neuromech.cache)
+        f = cache.get_or_build(so, build, lambda path: ca.external(name, str(path)))
         _loaded[shape] = f
         return f
 

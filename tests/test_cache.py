@@ -1,0 +1,117 @@
+"""The on-disk caches (issue 13, class 3): a damaged entry is rebuilt with a one-line warning and
+the run gives the same bytes; two cold processes building one kernel leave one good entry.
+
+Runs in subprocesses with their own cache folder: a truncated library loaded in this process
+would kill pytest with "Bus error" (what happened before the fix)."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from neuromech import cache
+
+SIM = """
+preset = "fusion_M1"
+[parameters]
+anatomy = { n_units = 20 }
+[input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+[simulation]
+duration_s = 0.1
+"""
+
+
+def simulate(tmp_path: Path, cache_dir: Path, out: Path) -> subprocess.CompletedProcess:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM)
+    env = dict(os.environ, NEUROMECH_CACHE=str(cache_dir))
+    return subprocess.Popen([sys.executable, "-m", "neuromech.cli", "simulate", str(cfg), "-o", str(out)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(proc) -> tuple[int, str]:
+    _, err = proc.communicate(timeout=120)
+    return proc.returncode, err
+
+
+def entries(cache_dir: Path) -> list[Path]:
+    return sorted(cache_dir.glob("nm_*.so"))
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "no_sidecar", "empty"])
+def test_damaged_kernel_is_rebuilt_with_a_warning_and_the_same_output(tmp_path, damage):
+    cdir = tmp_path / "cache"
+    code, err = finish(simulate(tmp_path, cdir, tmp_path / "a.csv"))
+    assert code == 0, err
+    (so,) = entries(cdir)
+    assert cache.problem(so) is None
+    data = so.read_bytes()
+    if damage == "truncate":
+        so.write_bytes(data[: len(data) // 2])
+    elif damage == "flip":   # same size, one byte changed
+        j = len(data) // 3
+        so.write_bytes(data[:j] + bytes([data[j] ^ 0xFF]) + data[j + 1:])
+    elif damage == "no_sidecar":
+        cache.sidecar(so).unlink()
+    else:
+        so.write_bytes(b"")
+    code, err = finish(simulate(tmp_path, cdir, tmp_path / "b.csv"))
+    assert code == 0, err   # before the fix: -7 (SIGBUS) for a truncated library
+    warnings = [ln for ln in err.splitlines() if "warning" in ln]
+    assert len(warnings) == 1 and str(so) in warnings[0] and "damaged" in warnings[0], err
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert entries(cdir) == [so] and cache.problem(so) is None
+    # and the next run is quiet
+    code, err = finish(simulate(tmp_path, cdir, tmp_path / "c.csv"))
+    assert code == 0 and "warning" not in err
+
+
+def test_two_cold_processes_leave_one_good_entry(tmp_path):
+    cdir = tmp_path / "cache"
+    procs = [simulate(tmp_path, cdir, tmp_path / f"{j}.csv") for j in range(2)]
+    for p in procs:
+        code, err = finish(p)
+        assert code == 0 and "warning" not in err, err
+    (so,) = entries(cdir)
+    assert cache.problem(so) is None
+    assert (tmp_path / "0.csv").read_bytes() == (tmp_path / "1.csv").read_bytes()
+    assert not list(cdir.glob(".tmp-*"))   # no temporary left behind
+
+
+def test_get_or_build_locks_and_verifies(tmp_path, capsys):
+    path = tmp_path / "entry.bin"
+    calls = []
+
+    def build(out):
+        calls.append(out)
+        out.write_bytes(b"x" * 1000)
+
+    assert cache.get_or_build(path, build, Path.read_bytes) == b"x" * 1000
+    assert cache.get_or_build(path, build, Path.read_bytes) == b"x" * 1000
+    assert len(calls) == 1 and capsys.readouterr().err == ""
+    path.write_bytes(b"x" * 999)
+    assert cache.get_or_build(path, build, Path.read_bytes) == b"x" * 1000
+    assert len(calls) == 2 and "999 bytes, 1000 recorded" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entry.bin", "entry.bin.lock", "entry.bin.sha256"]
+
+
+def test_damaged_rate_table_is_rebuilt(tmp_path, monkeypatch, capsys):
+    import estimation.surrogate as sg
+    import neuromech as nm
+
+    monkeypatch.setenv("NEUROMECH_CACHE", str(tmp_path))
+    monkeypatch.setattr(sg, "_TABLES", {})
+    monkeypatch.setattr(sg, "_TABLE_FRACTIONS", np.array([0.0, 0.5, 1.0]))
+    p = nm.load_preset("tibialis")
+    first = sg.rate_table(p)
+    (npz,) = tmp_path.glob("estimation_rates_*.npz")
+    npz.write_bytes(npz.read_bytes()[:100])
+    monkeypatch.setattr(sg, "_TABLES", {})
+    again = sg.rate_table(p)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "damaged" in err and str(npz) in err
+    assert np.array_equal(first.gain, again.gain) and cache.problem(npz) is None
