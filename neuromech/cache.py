@@ -10,7 +10,8 @@ An entry ``NAME`` lives in the cache folder (:func:`neuromech.kernel.cache_dir`)
   temporary folder in the cache folder, then a rename over ``NAME`` and one over the sidecar, so
   that a reader sees a whole entry or none and two processes building the same entry at once
   leave one good entry (the second finds it built when it gets the lock);
-* says so in one line on stderr when it rebuilds a damaged entry (not a missing one).
+* says so in one line on stderr when it rebuilds a damaged entry (not a missing one, nor one
+  without a sidecar: written by an older version, it is rebuilt quietly).
 """
 from __future__ import annotations
 
@@ -43,10 +44,12 @@ def _digest(path: Path) -> tuple[int, str]:
 
 
 def problem(path: Path) -> str | None:
-    """What is wrong with the entry ``path`` ("missing", a size or checksum mismatch, ...), or None
-    when it matches its sidecar."""
+    """What is wrong with the entry ``path`` ("missing", "unverified" (no sidecar), a size or
+    checksum mismatch, ...), or None when it matches its sidecar."""
     if not path.exists():
         return "missing"
+    if not sidecar(path).exists():
+        return "unverified"   # e.g. written before checksums were recorded: rebuilt quietly
     try:
         meta = json.loads(sidecar(path).read_text(encoding="utf-8"))
         size, digest = int(meta["size"]), str(meta["sha256"])
@@ -105,7 +108,7 @@ def get_or_build(path: Path, build: Callable[[Path], None], load: Callable[[Path
     with locked(path):
         why = problem(path)   # another process may have built it while this one waited
         if why is not None:
-            if why != "missing":
+            if why not in ("missing", "unverified"):
                 warn(path, why)
             with tempfile.TemporaryDirectory(dir=path.parent, prefix=".tmp-") as tmp:
                 out = Path(tmp) / path.name

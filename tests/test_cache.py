@@ -62,7 +62,10 @@ def test_damaged_kernel_is_rebuilt_with_a_warning_and_the_same_output(tmp_path, 
     code, err = finish(simulate(tmp_path, cdir, tmp_path / "b.csv"))
     assert code == 0, err   # before the fix: -7 (SIGBUS) for a truncated library
     warnings = [ln for ln in err.splitlines() if "warning" in ln]
-    assert len(warnings) == 1 and str(so) in warnings[0] and "damaged" in warnings[0], err
+    if damage == "no_sidecar":   # an entry of an older version: rebuilt quietly
+        assert warnings == [], err
+    else:
+        assert len(warnings) == 1 and str(so) in warnings[0] and "damaged" in warnings[0], err
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
     assert entries(cdir) == [so] and cache.problem(so) is None
     # and the next run is quiet
