@@ -30,6 +30,17 @@ def check_int(field: str, value, lo: int, hi: int) -> int:
     return int(value)
 
 
+def float_array(field: str, x, allowed: str = "numbers") -> "numpy.ndarray":
+    """``numpy.asarray(x, float)``, or a one-line InputError naming ``field`` for what numpy cannot
+    make a float array of (ragged nesting, tables, text, integers past float's range)."""
+    import numpy
+
+    try:
+        return numpy.asarray(x, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(field, f"not an array of numbers: {str(x)[:60]!s}", allowed) from None
+
+
 class InputError(ValueError):
     """Invalid user input (config, parameters, spike trains, files).
 

@@ -190,7 +190,7 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
+        if isinstance(v, Mapping) and (v or key not in SCHEMA):   # {} for a number: kept, refused
             out.update(flatten(v, key + "."))
         else:
             out[key] = v

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from .anatomy import Muscle
-from .errors import MAX_SEED, InputError, check_int, finite_real
+from .errors import MAX_SEED, InputError, check_int, finite_real, float_array
 from .parameters import Parameters
 from .spikes import SpikeTrains
 
@@ -83,7 +83,8 @@ class Drive:
     percent: np.ndarray
 
     def __post_init__(self):
-        t, e = np.asarray(self.time_s, float), np.asarray(self.percent, float)
+        t = float_array("input.drive.time_s", self.time_s, "times in s")
+        e = float_array("input.drive.percent", self.percent, "% MVC")
         if t.ndim != 1 or t.size < 2 or t.shape != e.shape:
             raise InputError("input.drive", "needs >= 2 (time_s, percent) points of equal length")
         if np.any(~np.isfinite(t)) or np.any(~np.isfinite(e)):
@@ -326,13 +327,13 @@ class Stimulation:
 
     @classmethod
     def from_pulses(cls, time_s, intensity_mA=None, pulse_width_us=None, params: Parameters | None = None) -> "Stimulation":
-        t = np.asarray(time_s, dtype=float).ravel()
+        t = float_array("input.pulses.time_s", time_s, "times in s").ravel()
         vals = {}
         for name, x in (("intensity_mA", intensity_mA), ("pulse_width_us", pulse_width_us)):
             if x is None:
                 vals[name] = None
                 continue
-            a = np.asarray(x, dtype=float)
+            a = float_array(f"input.pulses.{name}", x)
             if a.ndim > 1 or (a.ndim == 1 and a.size != t.size):
                 raise InputError(f"input.pulses.{name}", f"{a.size} values for {t.size} pulses", "one per pulse, or one for all")
             if np.any(~np.isfinite(a)) or np.any(a < 0):

@@ -12,7 +12,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, check_int
+
+#: Most units a set of trains may have: the largest pool (``anatomy.n_units``, neuromech.parameters).
+MAX_UNITS = 100000
 
 
 @dataclass(frozen=True)
@@ -25,7 +28,7 @@ class SpikeTrains:
     def from_lists(cls, trains: Sequence[Sequence[float]], n_units: int | None = None,
                    field: str = "spike times") -> "SpikeTrains":
         """From one sequence of times (s) per unit; units beyond ``len(trains)`` stay silent."""
-        n = len(trains) if n_units is None else int(n_units)
+        n = len(trains) if n_units is None else check_int("n_units", n_units, 1, MAX_UNITS)
         if n < 1:
             raise InputError("n_units", f"{n} < 1", ">= 1")
         if len(trains) > n:
@@ -46,6 +49,7 @@ class SpikeTrains:
     def from_pairs(cls, units: np.ndarray, times: np.ndarray, n_units: int,
                    field: str = "spike times") -> "SpikeTrains":
         """From (unit, time) pairs, units 0-based; pairs may come in any order."""
+        n_units = check_int("n_units", n_units, 1, MAX_UNITS)
         units = np.asarray(units)
         times = np.asarray(times, dtype=float)
         if units.shape != times.shape or units.ndim != 1:
@@ -75,6 +79,7 @@ class SpikeTrains:
 
     @classmethod
     def silent(cls, n_units: int) -> "SpikeTrains":
+        n_units = check_int("n_units", n_units, 1, MAX_UNITS)
         return cls(int(n_units), np.empty(0), np.zeros(n_units + 1, dtype=np.int64))
 
     def validate(self, field: str = "spike times") -> None:

@@ -342,3 +342,34 @@ def test_api_simulate_never_returns_nonsense():
     m = nm.Muscle.from_parameters(p)
     ok = nm.simulate(m, st.spike_trains(m, p), p, 0.35)
     assert np.all(np.isfinite(ok.force_N)) and ok.series["strain"].min() > -1
+
+
+# ----------------------------------------------------------------------------- found by test_fuzz.py
+
+def test_fuzzer_findings_in_the_api():
+    import neuromech as nm
+    from neuromech.errors import InputError
+    from neuromech.spikes import SpikeTrains
+
+    cases = [
+        (lambda: SpikeTrains.from_lists([[0.1]], n_units=[1.0]), "n_units"),        # was TypeError
+        (lambda: SpikeTrains.from_lists([[0.1]], n_units=1e300), "n_units"),        # was a huge allocation
+        (lambda: SpikeTrains.silent(float("nan")), "n_units"),                      # was ValueError
+        (lambda: nm.Drive([0, [1.0]], [0, 1]), "input.drive.time_s"),              # was numpy's ValueError
+        (lambda: nm.Drive([0.0, 1.0], [{}, 1]), "input.drive.percent"),            # was TypeError
+        (lambda: nm.Stimulation.from_pulses([{}], intensity_mA=1.0), "input.pulses.time_s"),
+        (lambda: nm.Stimulation.from_pulses([0.1], intensity_mA=[[1.0], 2]), "input.pulses.intensity_mA"),
+        # {} for a number was flattened away: the set validated and the run died on a dict
+        (lambda: nm.load_preset("fusion_M1", {"mechanics.k_s1_N_per_m": {}}), "mechanics.k_s1_N_per_m"),
+    ]
+    for make, field in cases:
+        with pytest.raises(InputError) as e:
+            make()
+        assert e.value.field == field and "\n" not in str(e.value)
+
+
+def test_fuzzer_findings_in_the_cli(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM.replace("anatomy = { n_units = 20 }", "anatomy = { n_units = 20 }\nmechanics = { k_s1_N_per_m = {} }"))
+    out = tmp_path / "o.csv"
+    refused(capsys, [out], "simulate", cfg, "-o", out, field="mechanics.k_s1_N_per_m")
