@@ -1,0 +1,543 @@
+"""Property-based fuzzing of the command line and the Python API (issue 13).
+
+Generated configs and arguments (wrong types, extremes, NaN/inf strings, deep nesting, huge arrays,
+unicode, missing and unknown keys, odd output paths, damaged input files) for ``simulate``,
+``design-fes``, ``estimate-drive``, ``identify`` and ``study``, run in-process through
+``neuromech.cli.main`` on tiny muscles and short runs. The property:
+
+* exit 0, and every file written holds only finite numbers; or
+* exit 2, exactly one line ``neuromech: error: ...`` on stderr (no warning either), and nothing
+  written anywhere (the run's folder is unchanged); or, for the commands that solve (design-fes,
+  estimate-drive, identify), exit 1 with one line naming the failed solve, nothing written;
+* never an exception out of ``main()``, never a traceback.
+
+The Python API: the public functions either return (finite results) or raise an exception of
+:mod:`neuromech.errors`; never a NaN result, never another exception.
+
+The default profile (``derandomize``: the same examples every run, ~30 s in all) runs in the
+default suite; ``pytest -m slow tests/test_fuzz.py`` runs the long profile (random, 10x the examples).
+"""
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import math
+import os
+import tempfile
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+hypothesis = pytest.importorskip("hypothesis")
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+import neuromech as nm  # noqa: E402
+from neuromech import cli, errors  # noqa: E402
+
+# ----------------------------------------------------------------------------- profiles
+
+_COMMON = dict(deadline=None, database=None, suppress_health_check=list(HealthCheck), print_blob=True)
+
+
+def profile(n: int):
+    """Settings of one property: ``n`` examples in the default suite (derandomized), 10 n random
+    ones under the slow marker (``NEUROMECH_FUZZ=slow``, set by the slow tests below)."""
+    if os.environ.get("NEUROMECH_FUZZ") == "slow":
+        return settings(max_examples=10 * n, derandomize=False, **_COMMON)
+    return settings(max_examples=n, derandomize=True, **_COMMON)
+
+
+# ----------------------------------------------------------------------------- values
+
+class Deep:
+    """A value nested ``n`` levels deep, written as TOML text directly (no Python recursion)."""
+
+    def __init__(self, n: int, table: bool = False):
+        self.n, self.table = n, table
+
+
+class Huge:
+    """An array of ``n`` copies of ``item`` (TOML text)."""
+
+    def __init__(self, n: int, item: str):
+        self.n, self.item = n, item
+
+
+WEIRD_STRINGS = ["nan", "inf", "-inf", "NaN", "+inf", "1e999", "-1e999", "", " ", "\u202e", "🦶", "a\nb",
+                 "0x10", "1_000", "true", "-0", "1e-400", "∞", "Ω.csv", "../..", "/dev/null", "~", "\x00",
+                 "S", "FF", "hill", "twitch", "voluntary", "stimulation", "spike_trains", "points", "max"]
+NUMBERS = [0, 1, -1, 2, 3, 7, 20, 100, 1000, 2**31 - 1, 2**31, 2**32 + 1, 2**63 - 1, -2**63, 10**30,
+           0.0, -0.0, 1e-300, 5e-324, 1e-9, 0.001, 0.02, 0.05, 0.1, 0.5, 0.99, 1.5, 3.15, 50.0, 1e6,
+           1e300, 1.7976931348623157e308, math.nan, math.inf, -math.inf]
+
+scalars = st.one_of(
+    st.sampled_from(NUMBERS),
+    st.integers(min_value=-2**70, max_value=2**70),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.sampled_from(WEIRD_STRINGS),
+    st.text(max_size=12),
+)
+#: values a config could hold (in range or near it): most accepted runs come from these
+plausible = st.one_of(st.floats(1e-3, 1e3), st.sampled_from([0.001, 0.01, 0.05, 0.1, 0.2, 1.0, 2.0, 10.0, 50.0, 300.0,
+                                                             1e4, 2e4, 1e-4, 5e-5]),
+                      st.integers(1, 60), st.sampled_from(["hill", "twitch", "fusion_M1", "tibialis", "exact"]),
+                      st.booleans())
+weird = st.one_of(
+    scalars,
+    st.recursive(scalars, lambda ch: st.lists(ch, max_size=4)
+                 | st.dictionaries(st.text(min_size=1, max_size=6), ch, max_size=3), max_leaves=8),
+    st.builds(Deep, st.sampled_from([31, 33, 40, 120, 700]), st.booleans()),
+    st.builds(Huge, st.sampled_from([1000, 50000]), st.sampled_from(["0.0", "1.0", "nan", "{}", "[]", '"x"'])),
+)
+values = st.one_of(plausible, weird)
+
+
+def toml_key(k: str) -> str:
+    return k if k and all(c.isalnum() or c in "_-" for c in k) and k.isascii() else toml_value(k)
+
+
+def toml_value(v) -> str:
+    if isinstance(v, Deep):
+        return ("{a = " * v.n + "1" + "}" * v.n) if v.table else ("[" * v.n + "]" * v.n)
+    if isinstance(v, Huge):
+        return "[" + ", ".join([v.item] * v.n) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):   # a TOML basic string: quotes, backslashes and control characters escaped
+        return '"' + "".join(("\\" + c) if c in '"\\' else (f"\\u{ord(c):04x}" if ord(c) < 0x20 or c == "\x7f"
+                                                            else c) for c in v) + '"'
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(type(v))
+
+
+def toml_text(d: dict) -> str:
+    """Top-level keys as ``key = value`` lines, everything below inline."""
+    return "".join(f"{toml_key(k)} = {toml_value(v)}\n" for k, v in d.items())
+
+
+# ----------------------------------------------------------------------------- configs
+
+SIM = {"preset": "fusion_M1", "parameters": {"anatomy": {"n_units": 10}},
+       "input": {"kind": "stimulation",
+                 "trains": [{"onset_s": 0.01, "duration_s": 0.04, "frequency_Hz": 50.0, "intensity_mA": 3.15}]},
+       "simulation": {"duration_s": 0.05}}
+VOLUNTARY_INPUT = {"kind": "voluntary", "drive": {"shape": "points", "time_s": [0.0, 0.05], "percent": [0.0, 60.0]},
+                   "seed": 1}
+DESIGN = {"preset": "fusion_M1", "parameters": {"anatomy": {"n_units": 20}},
+          "target": {"shape": "plateau", "level_N": 0.3, "duration_s": 0.2, "scale": "max"},
+          "pulses": {"n_pulses": 3, "frequency_Hz": 20.0}, "solver": {"max_iter": 8}}
+STUDY = {"base": copy.deepcopy(SIM),
+         "design": {"kind": "grid", "parameters": {"mechanics.F_max_N": [300.0, 400.0]}}}
+
+SIM_PATHS = ["preset", "preset_file", "description", "parameters", "parameters.anatomy.n_units",
+             "parameters.mechanics.F_max_N", "parameters.mechanics.k_s1_N_per_m", "parameters.mechanics.mass_kg",
+             "parameters.mechanics.L_c_rest_m", "parameters.voluntary.a", "parameters.calcium.S.tau_1_s",
+             "parameters.anatomy.type_fractions.S", "parameters.anatomy.submuscles", "parameters.stimulation.c3",
+             "input", "input.kind", "input.trains", "input.trains.0", "input.trains.0.onset_s",
+             "input.trains.0.duration_s", "input.trains.0.frequency_Hz", "input.trains.0.intensity_mA",
+             "input.trains.0.pulse_width_us", "input.pulses_csv", "input.drive", "input.seed", "input.path",
+             "simulation", "simulation.duration_s", "simulation.dt_s", "simulation.output_dt_s",
+             "simulation.model", "simulation.lump"]
+DESIGN_PATHS = ["preset", "horizon_s", "warm_start", "parameters.anatomy.n_units", "target", "target.shape",
+                "target.level_N", "target.duration_s", "target.scale", "target.quantity", "target.time_s",
+                "target.force_N", "pulses", "pulses.n_pulses", "pulses.frequency_Hz", "pulses.onset_s",
+                "pulses.time_s", "pulses.intensity_mA", "decision.variables", "objective.tracking",
+                "objective.charge", "bounds.intensity_mA", "bounds.force_max_N", "solver.max_iter",
+                "solver.tol", "solver.hessian", "solver.dt_s", "solver.print_level", "solver.acceptable_iter"]
+STUDY_PATHS = ["seed", "description", "base", "base.preset", "base.simulation.duration_s",
+               "base.parameters.anatomy.n_units", "base_config", "design", "design.kind", "design.parameters",
+               "design.parameters.mechanics.F_max_N", "design.n_samples", "design.n_base", "outputs"]
+
+
+def paths(known):
+    unknown = st.lists(st.text(min_size=1, max_size=5), min_size=1, max_size=3).map(".".join)
+    return st.integers(0, 9).flatmap(lambda n: st.sampled_from(known) if n < 8 else unknown)
+
+
+def mutations(known):
+    op = st.one_of(st.tuples(st.just("set"), paths(known), values),
+                   st.tuples(st.just("del"), st.sampled_from(known), st.none()))
+    return st.integers(0, 9).flatmap(lambda n: st.just([]) if n < 2 else st.lists(op, min_size=1, max_size=1 if n < 7 else 3))
+
+
+def apply(base: dict, ops) -> dict:
+    d = copy.deepcopy(base)
+    for kind, path, value in ops:
+        parts = path.split(".")
+        node = d
+        for p in parts[:-1]:
+            if isinstance(node, list):
+                if p.isdigit() and int(p) < len(node):
+                    node = node[int(p)]
+                    continue
+                break
+            if not isinstance(node.get(p), (dict, list)):
+                if kind == "del":
+                    break
+                node[p] = {}
+            node = node[p]
+        else:
+            last = parts[-1]
+            if isinstance(node, list):
+                if last.isdigit() and int(last) < len(node):
+                    if kind == "del":
+                        del node[int(last)]
+                    else:
+                        node[int(last)] = value
+            elif kind == "del":
+                node.pop(last, None)
+            else:
+                node[last] = value
+    return d
+
+
+def config_text(base, known):
+    """TOML text of a mutated config, or a damaged file (bytes)."""
+    plain = st.builds(lambda ops: toml_text(apply(base, ops)), mutations(known))
+    damaged = st.one_of(
+        st.builds(lambda ops, cut: toml_text(apply(base, ops))[:cut], mutations(known), st.integers(0, 200)),
+        st.binary(max_size=40),
+        st.text(max_size=40),
+        st.just("\ufeff" + toml_text(base)),
+    )
+    return st.integers(0, 9).flatmap(lambda n: plain if n < 8 else damaged)   # 80 % well-formed
+
+
+def set_args(known):
+    item = st.one_of(st.builds(lambda k, v: f"{k}={toml_value(v)}", paths(known), values),
+                     st.sampled_from(WEIRD_STRINGS), st.builds(lambda k, s: f"{k}={s}", paths(known),
+                                                               st.sampled_from(WEIRD_STRINGS)))
+    items = st.integers(0, 9).flatmap(lambda n: st.just([]) if n < 6 else st.lists(item, min_size=1, max_size=2))
+    return items.map(lambda xs: [a for x in xs for a in ("--set", x)])
+
+
+OUT_NAMES = ["out.csv"] * 12 + ["sub/dir/out.csv", "loop", "loop/x.csv", "file/x.csv", "folder",
+             "ünï©ødé.csv", "a" * 300 + ".csv", "", " ", "a\x00b.csv", "file", "in.csv", "c.toml", "/dev/null"]
+out_names = st.integers(0, 9).flatmap(lambda n: st.just("out.csv") if n < 7 else st.sampled_from(OUT_NAMES))
+weird_args = st.one_of(st.sampled_from(["0", "-1", "nan", "inf", "1e999", "", "abc", "1:2", ":", "0:0.1",
+                                        "2147483648", str(2**64), "-0", "1e-300", "🦶", "F_max=1:2"]),
+                       st.text(max_size=8))
+
+
+# ----------------------------------------------------------------------------- running
+
+def listing(root: Path) -> dict:
+    out = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            try:
+                st_ = os.lstat(p)
+                # a folder's mtime moves with the writability probe (a file made and removed)
+                out[str(p.relative_to(root))] = "dir" if p.is_dir() else (st_.st_size, st_.st_mtime_ns)
+            except OSError:
+                pass
+    return out
+
+
+def setup_dir(d: Path) -> None:
+    (d / "loop").symlink_to(d / "loop2")
+    (d / "loop2").symlink_to(d / "loop")
+    (d / "file").write_text("x")
+    (d / "folder").mkdir()
+
+
+def write_input(path: Path, content) -> None:
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content, encoding="utf-8", errors="surrogatepass")
+
+
+def run_main(argv) -> tuple[int, str, list]:
+    err = io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stderr(err), \
+            contextlib.redirect_stdout(io.StringIO()):
+        warnings.simplefilter("always")
+        try:
+            code = cli.main([str(a) for a in argv])
+        except BaseException as e:   # the property: nothing escapes main()
+            raise AssertionError(f"main({argv!r}) raised {type(e).__name__}: {e}") from e
+    return code, err.getvalue(), [str(w.message) for w in caught]
+
+
+def finite_file(p: Path) -> None:
+    text = p.read_text() if p.suffix in (".csv", ".toml") else ""
+    lines = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    if lines and "=" not in lines[0] and not lines[0].startswith("["):   # a CSV (identify -o x.csv: TOML)
+        for ln in lines[1:]:
+            for x in ln.split(","):
+                try:
+                    v = float(x)
+                except ValueError:   # a text column (a study's status, error) or an empty cell
+                    continue
+                assert math.isfinite(v), f"{p}: {ln}"
+    elif lines:
+        def walk(v):
+            if isinstance(v, float):
+                assert math.isfinite(v), p
+            elif isinstance(v, dict):
+                for x in v.values():
+                    walk(x)
+            elif isinstance(v, list):
+                for x in v:
+                    walk(x)
+        walk(tomllib.loads(p.read_text()))
+
+
+#: exit codes met, per command (test_fuzz_reached_both_outcomes)
+STATS: dict = {}
+
+
+def check(argv, d: Path, before: dict, may_fail: bool = False) -> int:
+    code, err, warned = run_main(argv)
+    STATS.setdefault(argv[0], Counter())[code] += 1
+    lines = err.strip().splitlines()
+    assert "Traceback" not in err, err
+    after = listing(d)
+    if code == 0:
+        for name in set(after) - set(before):
+            p = d / name
+            if p.is_file() and not p.is_symlink():
+                finite_file(p)
+        return code
+    assert code in ((1, 2) if may_fail else (2,)), (code, err)
+    assert len(lines) == 1 and lines[0].startswith("neuromech: error: "), (argv, err)
+    assert not warned, (argv, err, warned)
+    assert after == before, (argv, err, set(after) ^ set(before))
+    return code
+
+
+@contextlib.contextmanager
+def workdir():
+    old = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="nmfuzz-") as t:
+        d = Path(t)
+        setup_dir(d)
+        os.chdir(d)
+        try:
+            yield d
+        finally:
+            os.chdir(old)
+
+
+# ----------------------------------------------------------------------------- CLI properties
+
+@profile(200)
+@given(text=config_text(SIM, SIM_PATHS), sets=set_args(SIM_PATHS), out=out_names,
+       voluntary=st.booleans(), model=st.sampled_from([None, None, "hill", "twitch", "nope", ""]),
+       plot=st.sampled_from([None] * 8 + ["f.png", "f.xyz", "loop", "out.csv"]))
+def test_fuzz_simulate(text, sets, out, voluntary, model, plot):
+    if voluntary and isinstance(text, str) and text.startswith("preset"):
+        text = text.replace(toml_value(SIM["input"]), toml_value(VOLUNTARY_INPUT), 1)
+    with workdir() as d:
+        write_input(d / "c.toml", text)
+        argv = ["simulate", "c.toml", "-o", out, *sets]
+        if model is not None:
+            argv += ["--model", model]
+        if plot is not None:
+            argv += ["--plot", plot]
+        check(argv, d, listing(d))
+
+
+@profile(10)
+@given(text=config_text(DESIGN, DESIGN_PATHS), sets=set_args(DESIGN_PATHS), out=out_names,
+       forces=st.sampled_from([None] * 4 + ["loop", "folder", "out.csv", "f.csv"]))
+def test_fuzz_design_fes(text, sets, out, forces):
+    with workdir() as d:
+        write_input(d / "c.toml", text)
+        argv = ["design-fes", "c.toml", "-o", out, *sets] + (["--forces", forces] if forces else [])
+        check(argv, d, listing(d), may_fail=True)
+
+
+def record_text(kind: str) -> str:
+    t = np.arange(0, 0.3, 0.01)
+    f = 50.0 * (t > 0.05)
+    rows = {"ok": [f"{a:.2f},{b:g}" for a, b in zip(t, f)],
+            "nan": [f"{a:.2f},{'nan' if j == 5 else b}" for j, (a, b) in enumerate(zip(t, f))],
+            "inf": [f"{a:.2f},{'inf' if j == 5 else b}" for j, (a, b) in enumerate(zip(t, f))],
+            "unsorted": [f"{a:.2f},{b:g}" for a, b in zip(t[::-1], f)],
+            "short": ["0.0,1.0"], "empty": [], "text": ["a,b", "ü,🦶"],
+            "huge": [f"{a:.2f},1e308" for a in t]}[kind]
+    return "time_s,force_N\n" + "\n".join(rows) + "\n"
+
+
+records = st.integers(0, 9).flatmap(
+    lambda n: st.just(record_text("ok")) if n < 6 else st.one_of(
+        st.sampled_from(["nan", "inf", "unsorted", "short", "empty", "text", "huge"]).map(record_text),
+        st.binary(max_size=30)))
+
+
+def options(names):
+    one = st.tuples(st.sampled_from(names), weird_args)
+    return st.integers(0, 9).flatmap(lambda n: st.just([]) if n < 5 else st.lists(one, min_size=1, max_size=2))
+MUSCLE = copy.deepcopy(SIM)
+
+
+@profile(20)
+@given(rec=records, muscle=config_text(MUSCLE, SIM_PATHS), out=out_names,
+       opts=options(["--knot-spacing", "--bins", "--weight", "--window", "--mvc", "--plateau-percent", "--unit",
+                     "--observe", "--column"]))
+def test_fuzz_estimate_drive(rec, muscle, out, opts):
+    with workdir() as d:
+        write_input(d / "in.csv", rec)
+        write_input(d / "c.toml", muscle)
+        argv = ["estimate-drive", "in.csv", "--muscle", "c.toml", "-o", out, "--knot-spacing", "0.05",
+                "--bins", "2"] + [a for o in opts for a in o]
+        check(argv, d, listing(d), may_fail=True)
+
+
+@profile(25)
+@given(rec=records, muscle=config_text(MUSCLE, SIM_PATHS), out=out_names,
+       params=st.sampled_from(["F_max"] * 4 + ["c1", "nope", "", "F_max,F_max", "F_max,c1,c2,c3", "🦶"]),
+       opts=options(["--bounds", "--start", "--multistart", "--seed", "--step", "--output-dt", "--unit", "--column"]))
+def test_fuzz_identify(rec, muscle, out, params, opts):
+    with workdir() as d:
+        write_input(d / "in.csv", rec)
+        write_input(d / "c.toml", muscle)
+        argv = ["identify", "in.csv", "--muscle", "c.toml", "--params", params, "-o", out,
+                "--output-dt", "0.01"] + [a for o in opts for a in o]
+        check(argv, d, listing(d), may_fail=True)
+
+
+@pytest.fixture(scope="module")
+def threaded_studies():
+    """``neuromech study`` on a LocalCluster of threads (starts in 0.1 s, not worker processes)."""
+    pytest.importorskip("distributed")
+    import batch.runner as runner
+
+    real = runner.run_study
+    runner.run_study = lambda *a, **kw: real(*a, **{**kw, "processes": False})
+    yield
+    runner.run_study = real
+
+
+@profile(8)
+@given(text=config_text(STUDY, STUDY_PATHS), out=st.sampled_from(["res"] * 6 + ["loop", "file", "file/x", "",
+                                                                   "folder", "a\x00b", "ünï"]),
+       opts=options(["--workers", "--chunk-size"]))
+def test_fuzz_study(threaded_studies, text, out, opts):
+    with workdir() as d:
+        write_input(d / "s.toml", text)
+        argv = ["study", "s.toml", "-o", out, "--no-progress", "--workers", "1"] + [a for o in opts for a in o]
+        check(argv, d, listing(d))
+
+
+def test_fuzz_reached_both_outcomes():
+    """The generated inputs exercise accepted runs as well as refusals, for every command fuzzed
+    above in this session (a fuzzer whose every input is refused early tests little)."""
+    if not STATS:
+        pytest.skip("no CLI fuzz test ran in this session")
+    for command, codes in STATS.items():
+        assert codes[0] >= 1 and codes[2] >= 1, (command, dict(codes))
+
+
+# ----------------------------------------------------------------------------- API property
+
+API_ERRORS = (errors.InputError, errors.SolverError)
+API_STATS: Counter = Counter()
+
+
+def finite_result(r) -> None:
+    if isinstance(r, nm.Result):
+        for k, v in r.series.items():
+            assert np.all(np.isfinite(v)), k
+    elif isinstance(r, np.ndarray) and r.dtype.kind == "f":
+        assert np.all(np.isfinite(r))
+
+
+@pytest.fixture(scope="module")
+def small():
+    p = nm.load_preset("fusion_M1", {"anatomy.n_units": 10})
+    return p, nm.Muscle.from_parameters(p)
+
+
+api_numbers = st.one_of(st.floats(1e-3, 1e3), st.sampled_from([0.01, 0.02, 0.05, 0.1, 1.0, 10.0, 100.0, 1e4]),
+                        st.sampled_from(NUMBERS), st.floats(allow_nan=True, allow_infinity=True),
+                        st.integers(-2**70, 2**70), st.sampled_from(["1", None, True, [1.0], {}, np.float64(np.nan),
+                                                                     np.int64(-1)]))
+SCHEMA_KEYS = sorted(nm.parameters.SCHEMA)
+
+
+@profile(300)
+@given(call=st.sampled_from(["preset", "drive", "rpr", "train", "pulses", "simulate", "twitch", "voluntary",
+                             "spikes"]),
+       key=st.sampled_from(SCHEMA_KEYS + ["nope", "anatomy.submuscles", "mechanics"]),
+       a=api_numbers, b=api_numbers, c=api_numbers,
+       arr=st.lists(api_numbers, max_size=5))
+def test_fuzz_api(small, call, key, a, b, c, arr):
+    p, m = small
+
+    def run():
+        if call == "preset":
+            return nm.load_preset("fusion_M1", {key: a, "anatomy.n_units": 10})
+        if call == "drive":
+            return nm.Drive(arr, arr[::-1])
+        if call == "rpr":
+            return nm.Drive.ramp_plateau_ramp(a, ramp_up_s=b, plateau_s=c)
+        if call == "train":
+            return nm.Stimulation.from_trains([nm.Train(onset_s=a, duration_s=b, frequency_Hz=c,
+                                                        intensity_mA=3.0)], p).spike_trains(m, p)
+        if call == "pulses":
+            return nm.Stimulation.from_pulses(arr, intensity_mA=a, params=p)
+        if call == "spikes":
+            return nm.SpikeTrains.from_lists([arr] * 3, n_units=a)
+        if call == "voluntary":
+            return nm.voluntary_spike_trains(m, nm.Drive.ramp_plateau_ramp(50.0, 0.02, 0.02, 0.02), p, a, seed=b)
+        q = p.override({key: a}) if key in nm.parameters.SCHEMA else p
+        mq = nm.Muscle.from_parameters(q)
+        spikes = nm.Stimulation.from_trains([nm.Train(onset_s=0.0, duration_s=0.03, frequency_Hz=50.0,
+                                                      intensity_mA=q["stimulation"]["i_max_mA"])], q).spike_trains(mq, q)
+        if call == "twitch":
+            return nm.simulate_twitch(mq, spikes, q, 0.04)
+        return nm.simulate(mq, spikes, q, 0.04)
+
+    try:
+        r = run()
+    except API_ERRORS as e:
+        API_STATS[call, "error"] += 1
+        assert "\n" not in str(e), str(e)
+        return
+    except (TypeError, ValueError, OverflowError, ZeroDivisionError, IndexError, KeyError, AttributeError,
+            RecursionError, FloatingPointError, RuntimeError) as e:
+        raise AssertionError(f"{call}({key!r}, {a!r}, {b!r}, {c!r}, {arr!r}): {type(e).__name__}: {e}") from e
+    API_STATS[call, "ok"] += 1
+    finite_result(r)
+
+
+# ----------------------------------------------------------------------------- long profile
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["test_fuzz_simulate", "test_fuzz_design_fes", "test_fuzz_estimate_drive",
+                                  "test_fuzz_identify", "test_fuzz_api"])
+def test_fuzz_long(name):
+    """``pytest -m slow tests/test_fuzz.py``: the same properties, random, 10x the examples."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NEUROMECH_FUZZ="slow")
+    r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "not slow",
+                        f"{__file__}::{name}"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
