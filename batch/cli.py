@@ -71,8 +71,18 @@ def _cmd_study(args) -> int:
     check_output_dir(args.output, "-o")   # before the study is read (its check may take a while)
     t0 = time.perf_counter()
     study = load_study(args.study, progress=not args.no_progress)
-    summary = run_study(study, args.output, workers=args.workers, scheduler=args.scheduler,
-                        resume=args.resume, chunk_size=args.chunk_size, progress=not args.no_progress)
+    try:
+        summary = run_study(study, args.output, workers=args.workers, scheduler=args.scheduler,
+                            resume=args.resume, chunk_size=args.chunk_size, progress=not args.no_progress)
+    except OSError as e:
+        from neuromech.cli import DISK_FULL, disk_full_message
+
+        if e.errno not in DISK_FULL:
+            raise
+        # every file is renamed into place whole: the finished samples' parts stay valid
+        print(f"neuromech: error: study stopped: {disk_full_message(e)}; the finished samples are kept: "
+              f"free some space and rerun with --resume -> {args.output}", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - t0
     if not summary["complete"]:
         print(f"neuromech: error: study incomplete: {summary['n_rows']} of {study.n_samples} samples have a row "

@@ -221,7 +221,10 @@ def run_study(study: Study | str | os.PathLike, out_dir: str | os.PathLike, *, w
                              processes, chunk_size, progress, merge_every_s, as_completed, tqdm)
                 conn = None  # closed there
             except BaseException:  # interrupted (Ctrl-C) or failed: the table shows what is done
-                store.merge(parquet=False)
+                try:
+                    store.merge(parquet=False)
+                except OSError:   # the disk is full: results.csv stays the last one (the parts are the truth)
+                    pass
                 raise
         rows = store.merge()
         complete = len(rows) == study.n_samples

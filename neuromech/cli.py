@@ -163,6 +163,34 @@ def check_distinct_outputs(paths: dict, inputs: dict | None = None) -> None:
                 raise InputError(opt, f"{path}: the same file as the input {name}", "a path that is not an input")
 
 
+# ----------------------------------------------------------------------------- a full disk
+
+#: errno values of a full disk or an exhausted quota
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def disk_full_message(e: OSError) -> str:
+    """``PATH: No space left on device (the disk mounted at MOUNT, N MB free)`` for an OSError of
+    :data:`DISK_FULL`: the file that could not be written and the disk it is on."""
+    import shutil
+
+    path = os.path.abspath(os.fspath(e.filename)) if e.filename else None
+    where = ""
+    if path:
+        d = os.path.dirname(path)
+        while d and not os.path.isdir(d):
+            d = os.path.dirname(d)
+        mount = d
+        while mount and not os.path.ismount(mount):
+            mount = os.path.dirname(mount)
+        try:
+            free = f", {shutil.disk_usage(d).free / 1e6:,.0f} MB free"
+        except OSError:
+            free = ""
+        where = f" (the disk mounted at {mount or '/'}{free})"
+    return f"{path or 'a file'}: {e.strerror or os.strerror(e.errno)}{where}"
+
+
 # ----------------------------------------------------------------------------- commands
 
 def _cmd_simulate(args) -> int:
@@ -341,6 +369,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except (SolverError, FloatingPointError) as e:
         _error(f"{args.command} failed: {e}")
+        return 1
+    except OSError as e:
+        if e.errno not in DISK_FULL:
+            raise
+        _error(f"{args.command} failed: {disk_full_message(e)}; nothing was written under that name")
         return 1
     except KeyboardInterrupt:
         _error("interrupted")

@@ -46,9 +46,11 @@ def atomic_write(path: str | os.PathLike, write, suffix: str = "") -> None:
         write(tmp)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(e, OSError) and e.filename in (None, tmp):   # name the file meant (a full disk
+            e.filename = path                                      # raises from write(), nameless)
         raise
 
 

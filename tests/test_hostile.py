@@ -373,3 +373,58 @@ def test_fuzzer_findings_in_the_cli(tmp_path, capsys):
     cfg.write_text(SIM.replace("anatomy = { n_units = 20 }", "anatomy = { n_units = 20 }\nmechanics = { k_s1_N_per_m = {} }"))
     out = tmp_path / "o.csv"
     refused(capsys, [out], "simulate", cfg, "-o", out, field="mechanics.k_s1_N_per_m")
+
+
+# ----------------------------------------------------------------------------- 5. disk full during study
+
+def test_disk_full_during_study_then_resume_is_byte_identical(tmp_path, capsys, monkeypatch):
+    """An injected ENOSPC on the third part file: one line naming the file and the disk, exit 1,
+    what is stored stays valid (no temporary left), and --resume after space is freed finishes
+    with the same bytes as an uninterrupted run."""
+    import errno
+    import os
+
+    pytest.importorskip("distributed")
+    import batch.runner as runner
+    import batch.store as store
+
+    real_run = runner.run_study
+    monkeypatch.setattr(runner, "run_study", lambda *a, **kw: real_run(*a, **{**kw, "processes": False}))
+    st = tmp_path / "st.toml"
+    st.write_text(STUDY.replace("[300.0, 400.0]", "[300.0, 350.0, 400.0, 450.0, 500.0]"))
+    args = ["study", st, "--no-progress", "--workers", "1", "--chunk-size", "1"]
+    assert run(capsys, *args, "-o", tmp_path / "whole")[0] == 0
+
+    real_write = store.atomic_write_text
+    parts = []
+
+    def full_disk(path, text):
+        if "parts" in str(path):
+            parts.append(path)
+            if len(parts) >= 3:   # the disk fills up half-way through the third part file
+                def half(tmp):
+                    with open(tmp, "w") as f:
+                        f.write(text[: len(text) // 2])
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                return store.atomic_write(path, half)
+        return real_write(path, text)
+
+    monkeypatch.setattr(store, "atomic_write_text", full_disk)
+    out = tmp_path / "cut"
+    code, _, err = run(capsys, *args, "-o", out)
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1 and "Traceback" not in err, err
+    assert "No space left" in lines[0] and "parts/part-" in lines[0] and "--resume" in lines[0], err
+    assert " on " in lines[0] and "free" in lines[0], err   # the disk: its mount point and free space
+    assert not list(out.rglob(".tmp-*"))
+    kept = sorted((out / "parts").glob("part-*.csv"))
+    assert len(kept) == 2   # the two parts written before the disk filled up, whole
+    for p in kept:
+        assert p.read_text() == (tmp_path / "whole" / "parts" / p.name).read_text()
+
+    monkeypatch.setattr(store, "atomic_write_text", real_write)   # space freed
+    assert run(capsys, *args, "-o", out, "--resume")[0] == 0
+    for name in ("results.csv", "design.csv", "baseline.csv", "study.json", "summary.json", "results.parquet"):
+        if (tmp_path / "whole" / name).exists():
+            assert (out / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
+
