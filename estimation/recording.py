@@ -40,6 +40,11 @@ UNITS = ("N", "mvc_percent", "arbitrary")
 GAP_FACTOR = 1.5
 
 
+#: Largest |force| of a record, per unit: 5x the largest mechanics.F_max_N (2e4 N); 10x MVC;
+#: arbitrary units: what squares and sums keep finite.
+MAX_FORCE = {"N": 1e5, "mvc_percent": 1000.0, "arbitrary": 1e100}
+
+
 def check_force(time_s, force, field_name: str = "force") -> tuple[np.ndarray, np.ndarray]:
     """``(time_s, force)`` as float arrays, or a one-line InputError naming the first bad sample."""
     t = np.asarray(time_s, dtype=float)
@@ -104,6 +109,13 @@ class ForceRecording:
         t, f = check_force(self.time_s, self.force)
         if self.unit not in UNITS:
             raise InputError("force.unit", f"unknown unit {self.unit!r}", ", ".join(UNITS))
+        # physical magnitudes (issue 13: a record of 1e308 N made IPOPT meet NaNs): a muscle force is
+        # at most mechanics.F_max_N (<= 2e4 N) plus noise, a % MVC record about 100
+        hi = MAX_FORCE.get(self.unit)
+        if hi is not None and f.size and float(np.abs(f).max()) > hi:
+            j = int(np.argmax(np.abs(f) > hi))
+            raise InputError("force", f"{f[j]:.6g} {self.unit} at t = {t[j]:.6g} s out of range",
+                             f"|force| <= {hi:g} {self.unit}")
         object.__setattr__(self, "time_s", t)
         object.__setattr__(self, "force", f)
 

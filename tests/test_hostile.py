@@ -428,3 +428,13 @@ def test_disk_full_during_study_then_resume_is_byte_identical(tmp_path, capsys, 
         if (tmp_path / "whole" / name).exists():
             assert (out / name).read_bytes() == (tmp_path / "whole" / name).read_bytes(), name
 
+
+def test_fuzzer_finding_a_record_of_1e308_newtons(tmp_path, capsys):
+    # made IPOPT meet NaNs: CasADi warnings on stderr, then exit 1; now refused before any solve
+    rec = tmp_path / "f.csv"
+    rec.write_text("time_s,force_N\n" + "".join(f"{j * 0.01:.2f},1e308\n" for j in range(30)))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SIM)
+    out = tmp_path / "o.csv"
+    refused(capsys, [out], "estimate-drive", rec, "--muscle", cfg, "-o", out, field="force")
+    refused(capsys, [out], "identify", rec, "--muscle", cfg, "--params", "F_max", "-o", out, field="force")
