@@ -14,7 +14,7 @@ unicode, missing and unknown keys, odd output paths, damaged input files) for ``
 The Python API: the public functions either return (finite results) or raise an exception of
 :mod:`neuromech.errors`; never a NaN result, never another exception.
 
-The default profile (``derandomize``: the same examples every run, ~30 s in all) runs in the
+The default profile (``derandomize``: the same examples every run, ~20-30 s in all) runs in the
 default suite; ``pytest -m slow tests/test_fuzz.py`` runs the long profile (random, 10x the examples).
 """
 from __future__ import annotations
@@ -345,7 +345,7 @@ def workdir():
 
 # ----------------------------------------------------------------------------- CLI properties
 
-@profile(200)
+@profile(600)
 @given(text=config_text(SIM, SIM_PATHS), sets=set_args(SIM_PATHS), out=out_names,
        voluntary=st.booleans(), model=st.sampled_from([None, None, "hill", "twitch", "nope", ""]),
        plot=st.sampled_from([None] * 8 + ["f.png", "f.xyz", "loop", "out.csv"]))
@@ -362,7 +362,7 @@ def test_fuzz_simulate(text, sets, out, voluntary, model, plot):
         check(argv, d, listing(d))
 
 
-@profile(10)
+@profile(20)
 @given(text=config_text(DESIGN, DESIGN_PATHS), sets=set_args(DESIGN_PATHS), out=out_names,
        forces=st.sampled_from([None] * 4 + ["loop", "folder", "out.csv", "f.csv"]))
 def test_fuzz_design_fes(text, sets, out, forces):
@@ -396,7 +396,7 @@ def options(names):
 MUSCLE = copy.deepcopy(SIM)
 
 
-@profile(20)
+@profile(40)
 @given(rec=records, muscle=config_text(MUSCLE, SIM_PATHS), out=out_names,
        opts=options(["--knot-spacing", "--bins", "--weight", "--window", "--mvc", "--plateau-percent", "--unit",
                      "--observe", "--column"]))
@@ -409,7 +409,7 @@ def test_fuzz_estimate_drive(rec, muscle, out, opts):
         check(argv, d, listing(d), may_fail=True)
 
 
-@profile(25)
+@profile(50)
 @given(rec=records, muscle=config_text(MUSCLE, SIM_PATHS), out=out_names,
        params=st.sampled_from(["F_max"] * 4 + ["c1", "nope", "", "F_max,F_max", "F_max,c1,c2,c3", "🦶"]),
        opts=options(["--bounds", "--start", "--multistart", "--seed", "--step", "--output-dt", "--unit", "--column"]))
@@ -434,7 +434,7 @@ def threaded_studies():
     runner.run_study = real
 
 
-@profile(8)
+@profile(16)
 @given(text=config_text(STUDY, STUDY_PATHS), out=st.sampled_from(["res"] * 6 + ["loop", "file", "file/x", "",
                                                                    "folder", "a\x00b", "ünï"]),
        opts=options(["--workers", "--chunk-size"]))
@@ -481,7 +481,7 @@ api_numbers = st.one_of(st.floats(1e-3, 1e3), st.sampled_from([0.01, 0.02, 0.05,
 SCHEMA_KEYS = sorted(nm.parameters.SCHEMA)
 
 
-@profile(300)
+@profile(900)
 @given(call=st.sampled_from(["preset", "drive", "rpr", "train", "pulses", "simulate", "twitch", "voluntary",
                              "spikes"]),
        key=st.sampled_from(SCHEMA_KEYS + ["nope", "anatomy.submuscles", "mechanics"]),
@@ -531,7 +531,7 @@ def test_fuzz_api(small, call, key, a, b, c, arr):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["test_fuzz_simulate", "test_fuzz_design_fes", "test_fuzz_estimate_drive",
-                                  "test_fuzz_identify", "test_fuzz_api"])
+                                  "test_fuzz_identify", "test_fuzz_study", "test_fuzz_api"])
 def test_fuzz_long(name):
     """``pytest -m slow tests/test_fuzz.py``: the same properties, random, 10x the examples."""
     import subprocess
