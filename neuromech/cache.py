@@ -74,6 +74,7 @@ def publish(tmp: Path, path: Path) -> None:
         os.fsync(f.fileno())
     fd, side_tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".sha256")
     try:
+        os.fchmod(fd, 0o644)   # readable as the entry is (mkstemp's 0600 would hide it from others)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             json.dump({"size": size, "sha256": digest}, f)
             f.flush()
