@@ -188,6 +188,12 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
     if expected > MAX_SPIKES:
         raise InputError("simulation.duration_s", f"{duration_s:g} s: up to {expected:.3g} spikes from "
                          f"{muscle.n_units} units at {drive.percent.max():g} % drive", f"at most {MAX_SPIKES:.0e} spikes")
+    from .memory import check_memory
+
+    # the trains and their simulation: refused before work if they cannot fit in memory
+    check_memory("simulation.duration_s", expected, f"{duration_s:g} s of {muscle.n_units} units at up to "
+                 f"{drive.percent.max():g} % drive", "a shorter run, fewer units (anatomy.n_units) or a lower drive",
+                 generate=True)
     unit, t, stop = active_intervals(drive, rte, duration_s)
     rng = np.random.default_rng(seed)
     out_u, out_t = [], []

@@ -188,6 +188,10 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     rec_every = check_times(duration_s, dt, output_dt_s)
     check_stability(params, muscle, dt)
     check_spikes_in_run(spikes, duration_s)
+    from .memory import check_memory
+
+    check_memory("input.spikes", float(spikes.times.size), f"simulating {spikes.n_units} trains",
+                 "a shorter run or fewer units")
     groups = build_groups(muscle, spikes, lump)
     n_steps = int(np.ceil(duration_s / dt - 1e-9))
     n_steps = -(-n_steps // rec_every) * rec_every

@@ -438,3 +438,27 @@ def test_fuzzer_finding_a_record_of_1e308_newtons(tmp_path, capsys):
     out = tmp_path / "o.csv"
     refused(capsys, [out], "estimate-drive", rec, "--muscle", cfg, "-o", out, field="force")
     refused(capsys, [out], "identify", rec, "--muscle", cfg, "--params", "F_max", "-o", out, field="force")
+
+
+# ----------------------------------------------------------------------------- 6. memory (first step)
+
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_work(tmp_path, capsys, monkeypatch):
+    from neuromech import memory
+
+    cfg = tmp_path / "v.toml"
+    cfg.write_text(VOLUNTARY)
+    out = tmp_path / "o.csv"
+    assert run(capsys, "simulate", cfg, "-o", out)[0] == 0   # fits
+    out.unlink()
+    monkeypatch.setattr(memory, "available_bytes", lambda: 1e3)   # a machine with 1 kB free
+    line = refused(capsys, [out], "simulate", cfg, "-o", out, field="simulation.duration_s")
+    assert "GB" in line and "available" in line and "fewer units" in line
+    # measured trains (no generation) are checked in simulate
+    import neuromech as nm
+
+    p = nm.load_preset("fusion_M1", {"anatomy.n_units": 20})
+    m = nm.Muscle.from_parameters(p)
+    sp = nm.SpikeTrains.from_lists([[0.01 * k for k in range(1, 10)]] * 20)
+    with pytest.raises(nm.InputError) as e:
+        nm.simulate(m, sp, p, 0.1)
+    assert e.value.field == "input.spikes"
