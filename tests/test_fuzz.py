@@ -188,6 +188,8 @@ def apply(base: dict, ops) -> dict:
         parts = path.split(".")
         node = d
         for p in parts[:-1]:
+            if not isinstance(node, (dict, list)):   # a list item that is a scalar: nothing inside
+                break
             if isinstance(node, list):
                 if p.isdigit() and int(p) < len(node):
                     node = node[int(p)]
@@ -200,6 +202,8 @@ def apply(base: dict, ops) -> dict:
             node = node[p]
         else:
             last = parts[-1]
+            if not isinstance(node, (dict, list)):
+                continue
             if isinstance(node, list):
                 if last.isdigit() and int(last) < len(node):
                     if kind == "del":
