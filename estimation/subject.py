@@ -40,7 +40,7 @@ __all__ = ["SubjectCalibration", "calibrate_subject", "FIT_NAMES", "sha256"]
 #: s = 0.9 Hz/%, F_max = 2600 N with the same 5.7 % NRMSE as s = 0.27, and predicted the other
 #: half 14 % off instead of 11 %), so by default it stays at the parameters' value (eq 2's gain).
 FIT_NAMES = ("mechanics.F_max_N", "reconstruction.drive_offset_Hz", "reconstruction.drive_gain_Hz_per_percent")
-BOUNDS = ((10.0, 1e5), (-50.0, 50.0), (0.01, 5.0))
+BOUNDS = ((10.0, 2e4), (-50.0, 50.0), (0.01, 5.0))   # F_max: the schema's range
 #: Step and sample spacing of the forward runs inside the fit, s.
 FIT_DT_S = 5e-4
 FIT_OUTPUT_DT_S = 0.01
@@ -146,6 +146,26 @@ def _correlation_samples(r: np.ndarray) -> float:
     return tau
 
 
+#: The largest force a record may hold, N (the schema's F_max bound: no muscle pulls more).
+MAX_FORCE_N = 2e4
+
+
+def check_force(force_time_s, force_N, field: str = "force") -> tuple[np.ndarray, np.ndarray]:
+    """The calibration force as float arrays, checked: equal 1-D, >= 2 samples, finite, varying,
+    within [-MAX_FORCE_N, MAX_FORCE_N] N (a record in mN or raw amplifier units is refused)."""
+    ft = np.asarray(force_time_s, dtype=float)
+    f = np.asarray(force_N, dtype=float)
+    if ft.ndim != 1 or ft.shape != f.shape or ft.size < 2:
+        raise InputError(field, "time and force of different lengths", "two equal 1-D arrays, >= 2 samples")
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
+        raise InputError(field, "NaN or infinite sample", "finite values")
+    if np.ptp(f) <= 0:
+        raise InputError(field, "constant force", "a contraction (varying force)")
+    if np.max(np.abs(f)) > MAX_FORCE_N:
+        raise InputError(field, f"a force of {np.max(np.abs(f)):.3g} N", f"|force| <= {MAX_FORCE_N:g} N (in N?)")
+    return ft, f
+
+
 def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, duration_s: float,
                       fit_gain: bool = False, progress=None) -> SubjectCalibration:
     """Fit F_max and d0 (and s with ``fit_gain``; :data:`FIT_NAMES`) so that the reconstructed
@@ -157,14 +177,7 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     """
     from scipy.optimize import least_squares
 
-    ft = np.asarray(force_time_s, dtype=float)
-    f = np.asarray(force_N, dtype=float)
-    if ft.ndim != 1 or ft.shape != f.shape or ft.size < 2:
-        raise InputError("force", "time and force of different lengths", "two equal 1-D arrays, >= 2 samples")
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
-        raise InputError("force", "NaN or infinite sample", "finite values")
-    if np.ptp(f) <= 0:
-        raise InputError("force_N", "constant force", "a contraction (varying force)")
+    ft, f = check_force(force_time_s, force_N)
     from .progress import SILENT
 
     progress = progress or SILENT

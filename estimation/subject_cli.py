@@ -100,11 +100,12 @@ def _cmd_calibrate_subject(args) -> int:
     rec = _recording(args.recording)
     trains = _trains(rec)
     ft, f = _force_csv(args.force, trains)
+    from .subject import check_force
+
+    ft, f = check_force(ft, f, args.force)
     duration = float(ft[-1])
     _check_pool(params, rec)
     _warn_short(trains, args.recording)
-    print(f"{PROG}: calibrate-subject: fitting {Path(args.recording).name} against {Path(args.force).name} "
-          f"({duration:g} s)...", file=sys.stderr, flush=True)
     try:
         from .progress import Progress
 
@@ -153,9 +154,15 @@ def _base_of(spec: str) -> tuple[str, str, dict]:
     return "preset_file", str(p.resolve()), {}     # a parameter file: it is the base
 
 
-def _warn_short(trains, source: str) -> None:
+def _warn_short(trains, source: str, need: int = 1) -> None:
+    """Refuse a recording with fewer than ``need`` usable units (>= MIN_DISCHARGES discharges),
+    then warn, a line each, about the units that will be skipped: no warning precedes an error."""
     from neuromech.reconstruction import MIN_DISCHARGES
 
+    n_ok = sum(a.size >= MIN_DISCHARGES for a in trains)
+    if n_ok < need:
+        raise InputError(source, f"{n_ok} unit(s) with >= {MIN_DISCHARGES} discharges",
+                         f">= {need} such unit(s)" + (" (each is predicted from the others)" if need > 1 else ""))
     for j, a in enumerate(trains):
         if a.size < MIN_DISCHARGES:
             print(f"{PROG}: warning: {source}: unit {j + 1} has {a.size} discharge(s), fewer than "
@@ -203,14 +210,14 @@ def _cmd_predict_force(args) -> int:
         raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
                          f"> {hi:g} s")
     _check_pool(params, rec)
-    if cal is None:
-        print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
-              "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
     _warn_short(trains, args.recording)
     res, pool = predict_force(trains, params, duration)
     res.to_csv(out)
     if plot:
         res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
+    if cal is None:
+        print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
+              "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
           f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
           f"-> {out}", file=sys.stderr)
@@ -260,7 +267,7 @@ def _cmd_validate_units(args) -> int:
     if not (t1 > 0 and t1 <= end + 1e-9):
         raise InputError("--window", f"ends at {t1:g} s", f"(0, {end:g}] s (the force's span)")
     trains = _trains(rec, t1)
-    _warn_short(trains, args.recording)
+    _warn_short(trains, args.recording, need=3)
     loo = leave_one_out(trains, ft, f, t1, field_name=args.recording)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")

@@ -57,7 +57,7 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from . import parameters as _params
 from .anatomy import Muscle
-from .errors import InputError
+from .errors import MAX_SEED, InputError
 from .parameters import INF, Field, Parameters, load_preset, parse_assignment
 from .recruitment import Drive, Stimulation, Train, voluntary_spike_trains
 from .result import Result
@@ -103,7 +103,7 @@ _SIM_FIELDS = {
 _TIME0 = Field(float, 0.0, INF)                       # a time >= 0, s
 _TIME_POS = Field(float, 0.0, INF, lo_open=True)     # a time > 0, s
 _NUMBER = Field(float)                                # any finite number
-_SEED = Field(int, 0, INF, doc="random seed of the inter-spike-interval jitter")
+_SEED = Field(int, 0, MAX_SEED, doc="random seed of the inter-spike-interval jitter (32-bit)")
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -150,7 +150,7 @@ def read_toml(path: Path, field_name: str) -> dict:
     line and column (one-line InputError). Shared by every TOML reader."""
     _existing_file(field_name, path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a BOM (Windows editors) is not TOML
+        return _params.loads_toml(path.read_text(encoding="utf-8-sig"), str(path))  # a BOM (Windows editors) is not TOML
     except tomllib.TOMLDecodeError as e:
         raise InputError(str(path), f"malformed TOML: {e}") from None
     except UnicodeDecodeError:

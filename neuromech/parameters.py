@@ -64,6 +64,8 @@ class Field:
         # numpy scalars are numbers too (numbers.Real); booleans, numpy's included, are not
         if isinstance(value, bool) or type(value).__name__ == "bool_" or not isinstance(value, numbers.Real):
             raise InputError(key, f"expected a number, got {value!r}", self.allowed())
+        if isinstance(value, numbers.Integral) and abs(int(value)) > 2**1000:   # float() would overflow
+            raise InputError(key, f"integer of {len(str(abs(int(value))))} digits out of range", self.allowed())
         if self.kind is int:
             if not math.isfinite(value) or float(value) != int(value):
                 raise InputError(key, f"expected an integer, got {value!r}", self.allowed())
@@ -86,6 +88,10 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
+#: Widest eq-1 slope a: e * 99 (RR_percent < 99 %), see the schema.
+VOLUNTARY_A_MAX = math.e * 99.0
+
+
 def _pos(doc: str = "", hi: float = INF) -> Field:
     return Field(float, 0.0, hi, lo_open=True, doc=doc)
 
@@ -105,17 +111,31 @@ def _schema() -> dict[str, Field]:
                                                  "(Fuglevand) or 'caillet' (literature TA forces, "
                                                  "11.2-fold per (sub-)muscle)"),
         "anatomy.mean_innervation_ratio": Field(float, 1.0, 1e7, doc="mean fibres per unit"),
-        "mechanics.F_max_N": _pos("maximal muscle force", hi=1e6),
-        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e9),
-        "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e9),
-        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e6),
-        "mechanics.mass_kg": _pos("muscle mass", hi=1e3),
-        "mechanics.L_c0_m": _pos("optimal muscle length", hi=10.0),
-        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0", hi=10.0),
+        # Physical ranges (issue 13: the old ones, e.g. F_max 1e6 N, let a run end with a negative
+        # muscle length and report success). Where the upper ends come from:
+        # F_max: the strongest human muscles develop 5-10 kN (quadriceps ~8 kN: PCSA ~180 cm^2 x
+        #   ~0.45 MPa specific tension; Table 5's quadriceps 1 kN); 2e4 N leaves a factor 2.
+        # k_max, k_s1: whole-muscle active and tendon stiffnesses are 1e4-1e6 N/m (presets 1e4-1.2e5;
+        #   human Achilles tendon ~2e5-1e6 N/m): 1e7 N/m.
+        # lambda: the presets' 19 kg/s; 1e4 kg/s (a tendon time constant lambda / k_s1 >= 1 ms).
+        # mass: human muscles weigh < 2 kg (quadriceps heads, gluteus maximus): 50 kg.
+        # L_c0, L_c^0: the longest human muscle (sartorius) is ~0.5 m: 2 m.
+        # Within these ranges a combination can still leave the physical domain (e.g. F_max 1e4 N on
+        # the quadriceps' 4e4 N/m tendon shortens the muscle past zero length): the run checks it
+        # (neuromech.simulate: PhysicalDomainError).
+        "mechanics.F_max_N": _pos("maximal muscle force (<= 2x the strongest human muscle)", hi=2e4),
+        "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e7),
+        "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e7),
+        "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e4),
+        "mechanics.mass_kg": _pos("muscle mass", hi=50.0),
+        "mechanics.L_c0_m": _pos("optimal muscle length", hi=2.0),
+        "mechanics.L_c_rest_m": _pos("rest muscle length L_c^0", hi=2.0),
         "mechanics.a": _nonneg("velocity contribution (eq 23)", hi=1e3),
         "mechanics.b": _pos("force-length scale (eq 25)", hi=1e3),
         "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)", hi=1e3),
-        "voluntary.a": _pos("slope of the threshold function (eq 1)"),
+        # eq 1 increases along the pool (the size principle) only while a <= e RR (d/dx of
+        # a x (RR/a)^x at x = 1 >= 0); checked against RR in validate(); e * 99 is the widest
+        "voluntary.a": _pos("slope of the threshold function (eq 1), <= e RR_percent", hi=VOLUNTARY_A_MAX),
         # RR < 100: eq 2's gain divides by 100 % - RTE; rates below 500 Hz (the refractory period)
         "voluntary.RR_percent": Field(float, 0.0, 99.0, lo_open=True, doc="recruitment range, % MVC"),
         "voluntary.Fr_min_Hz": _pos("minimal firing rate", hi=500.0),
@@ -126,10 +146,12 @@ def _schema() -> dict[str, Field]:
         "calcium.tau_D_s": _nonneg("calcium release delay", hi=1.0),
         "calcium.relaxed_tolerance_umol_per_L": _pos("eq 8 tolerance"),
         "twitch.scale_by_fibres": Field(bool),
-        "stimulation.i_max_mA": _pos("maximal intensity of the stimulator"),
-        "stimulation.pw_max_us": _pos("maximal pulse width of the stimulator"),
-        "stimulation.c1": _pos("plateau of the recruitment curve (eq 3-4)"),
-        "stimulation.c2": _pos("slope of the recruitment curve"),
+        # stimulators: transcutaneous ones deliver up to 100-150 mA and 50-1000 us pulses
+        "stimulation.i_max_mA": _pos("maximal intensity of the stimulator", hi=200.0),
+        "stimulation.pw_max_us": _pos("maximal pulse width of the stimulator", hi=1e4),
+        # eq 3-4: c1 ~ 1 (the paper 1.15: the recruited fraction saturates), c2 ~ 10 (8.12)
+        "stimulation.c1": _pos("plateau of the recruitment curve (eq 3-4)", hi=10.0),
+        "stimulation.c2": _pos("slope of the recruitment curve", hi=1e3),
         "stimulation.c3": Field(float, -10.0, 10.0, doc="inflection point of the recruitment curve"),
         "simulation.dt_s": _pos("integration step", hi=0.01),
         # whole-pool reconstruction from decomposed units (neuromech.reconstruction, issue 12): the
@@ -180,7 +202,7 @@ def flatten(d: Mapping, prefix: str = "") -> dict[str, Any]:
     out = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
-        if isinstance(v, Mapping):
+        if isinstance(v, Mapping) and (v or key not in SCHEMA):   # {} for a number: kept, refused
             out.update(flatten(v, key + "."))
         else:
             out[key] = v
@@ -277,6 +299,11 @@ class Parameters(dict):
                                  "set the sub-muscles' n_units instead")
         elif "anatomy" in self and "n_units" not in self["anatomy"] and "table" not in self["anatomy"]:
             raise InputError("anatomy.n_units", "missing (or give anatomy.submuscles)")
+        vol = self.get("voluntary", {})
+        if "a" in vol and "RR_percent" in vol and vol["a"] > math.e * vol["RR_percent"] * (1 + 1e-12):
+            raise InputError("voluntary.a", f"{vol['a']:g} > e RR_percent = {math.e * vol['RR_percent']:.4g}: eq 1's "
+                             "thresholds would not increase along the pool (size principle)",
+                             f"(0, {math.e * vol['RR_percent']:.4g}]")
         fr = self.get("anatomy", {}).get("type_fractions")
         if fr is not None:
             missing = [t for t in TYPES if t not in fr]
@@ -310,12 +337,63 @@ class Parameters(dict):
             raise InputError("anatomy.n_units", f"missing from {source} (or give anatomy.submuscles)", ">= 1")
 
 
+#: Deepest nesting of tables and arrays a TOML input (config, parameter file, study, ``--set``
+#: value) may have: the deepest the formats use is 4 (``[[base.parameters.anatomy.submuscles]]``);
+#: tomllib itself recurses once per level and dies with a RecursionError near 500.
+MAX_TOML_DEPTH = 32
+
+
+#: TOML integers are 64-bit (the TOML spec); tomllib reads any length, and a 400-digit one used
+#: to overflow deep inside (``float(10**400)``): refused where it is parsed.
+TOML_INT_RANGE = (-2**63, 2**63 - 1)
+
+
+def check_depth(value: Any, field: str, limit: int = MAX_TOML_DEPTH) -> None:
+    """One-line InputError naming the key whose value nests tables/arrays deeper than ``limit``
+    (walked without recursion, so that any depth is refused, not a RecursionError), or holds an
+    integer outside TOML's 64 bits."""
+    def name(where):
+        shown = where if len(where) <= 60 else where[:57] + "..."
+        return f"{field} {shown}".strip() if shown else field
+
+    stack = [(value, 0, "")]
+    while stack:
+        v, depth, where = stack.pop()
+        if isinstance(v, Mapping):
+            children = [(f"{where}.{k}" if where else str(k), c) for k, c in v.items()]
+        elif isinstance(v, (list, tuple)):
+            children = [(f"{where}[{j}]", c) for j, c in enumerate(v)]
+        else:
+            if isinstance(v, int) and not isinstance(v, bool) and not TOML_INT_RANGE[0] <= v <= TOML_INT_RANGE[1]:
+                raise InputError(name(where), f"integer of {len(str(abs(v)))} digits out of range",
+                                 "a 64-bit integer (TOML), [-2^63, 2^63 - 1]")
+            continue
+        if depth >= limit:
+            raise InputError(name(where), f"tables/arrays nested deeper than {limit} levels",
+                             f"at most {limit} levels")
+        stack.extend((c, depth + 1, w) for w, c in children)
+
+
+def loads_toml(text: str, field: str, depth_check: bool = True) -> dict:
+    """``tomllib.loads`` whose every failure but a syntax error (:class:`tomllib.TOMLDecodeError`,
+    left to the caller, who knows the file) is a one-line InputError naming ``field``: nesting too
+    deep to parse, or deeper than :data:`MAX_TOML_DEPTH` levels. The one place TOML is parsed."""
+    try:
+        data = tomllib.loads(text)
+    except RecursionError:
+        raise InputError(field, "tables/arrays nested too deep to parse",
+                         f"at most {MAX_TOML_DEPTH} levels") from None
+    if depth_check:
+        check_depth(data, field)
+    return data
+
+
 def _read_toml_resource(name: str) -> dict:
     try:
         text = resources.files("neuromech.presets").joinpath(f"{name}.toml").read_text()
     except FileNotFoundError:
         raise InputError("preset", f"unknown preset {name!r}", ", ".join(list_presets())) from None
-    return tomllib.loads(text)
+    return loads_toml(text, f"preset {name}")
 
 
 def list_presets() -> list[str]:
@@ -352,11 +430,15 @@ def load_parameter_file(path, data: Mapping | None = None) -> Parameters:
     if data is None:
         try:
             with open(path, "rb") as f:
-                data = tomllib.load(f)
+                data = loads_toml(f.read().decode("utf-8-sig"), path)
         except FileNotFoundError:
             raise InputError(path, "file not found") from None
         except tomllib.TOMLDecodeError as e:
             raise InputError(path, f"malformed TOML: {e}") from None
+        except UnicodeDecodeError:
+            raise InputError(path, "not a UTF-8 text file") from None
+        except OSError as e:
+            raise InputError(path, f"cannot read file ({e.strerror or e})") from None
     p = Parameters(_deep_merge(base_layout(), data), name=os.path.splitext(os.path.basename(path))[0])
     p.check_complete(path)
     return p
@@ -369,9 +451,10 @@ def parse_assignment(text: str) -> tuple[str, Any]:
     key, raw = text.split("=", 1)
     key, raw = key.strip(), raw.strip()
     try:
-        value = tomllib.loads(f"v = {raw}")["v"]
+        value = loads_toml(f"v = {raw}", f"--set {key}", depth_check=False)["v"]
     except tomllib.TOMLDecodeError:
         value = raw  # bare strings (file paths) stay strings
+    check_depth(value, f"--set {key}")
     return key, value
 
 

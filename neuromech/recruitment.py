@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from .anatomy import Muscle
-from .errors import InputError, finite_real
+from .errors import MAX_SEED, InputError, check_int, finite_real, float_array
 from .parameters import Parameters
 from .spikes import SpikeTrains
 
@@ -28,8 +28,12 @@ MAX_SPIKES = 1e8   # 1.6 GB of (unit, time) pairs
 
 def thresholds(n_units: int, a: float, RR_percent: float) -> np.ndarray:
     """RTE_i of eq 1 (% MVC), i = 1..N; RTE_N = RR. Shape (N,)."""
-    i = np.arange(1, n_units + 1, dtype=float)
-    return (a * i / n_units) * np.exp(i * np.log(RR_percent / a) / n_units)
+    # in log space: a * i overflowed for a near 1e308 (inf * 0 = NaN thresholds, nothing recruited)
+    x = np.arange(1, n_units + 1, dtype=float) / n_units
+    log_a, log_rr = np.log(float(a)), np.log(float(RR_percent))
+    rte = np.exp(log_a + np.log(x) + x * (log_rr - log_a))
+    rte[-1] = float(RR_percent)   # exactly RR (x = 1), not within rounding of it
+    return rte
 
 
 def peak_rates(rte: np.ndarray, PFR_1_Hz: float, PFRD_Hz: float) -> np.ndarray:
@@ -79,7 +83,8 @@ class Drive:
     percent: np.ndarray
 
     def __post_init__(self):
-        t, e = np.asarray(self.time_s, float), np.asarray(self.percent, float)
+        t = float_array("input.drive.time_s", self.time_s, "times in s")
+        e = float_array("input.drive.percent", self.percent, "% MVC")
         if t.ndim != 1 or t.size < 2 or t.shape != e.shape:
             raise InputError("input.drive", "needs >= 2 (time_s, percent) points of equal length")
         if np.any(~np.isfinite(t)) or np.any(~np.isfinite(e)):
@@ -173,8 +178,7 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
     """
     if not (finite_real(duration_s) and duration_s > 0):
         raise InputError("simulation.duration_s", f"{duration_s!r} <= 0 or not finite", "> 0 s")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("input.seed", f"{seed!r}", "an integer >= 0")
+    seed = check_int("input.seed", seed, 0, MAX_SEED)
     v = params["voluntary"]
     rte = thresholds(muscle.n_units, v["a"], v["RR_percent"])
     pfr = peak_rates(rte, v["PFR_1_Hz"], v["PFRD_Hz"])
@@ -184,6 +188,12 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
     if expected > MAX_SPIKES:
         raise InputError("simulation.duration_s", f"{duration_s:g} s: up to {expected:.3g} spikes from "
                          f"{muscle.n_units} units at {drive.percent.max():g} % drive", f"at most {MAX_SPIKES:.0e} spikes")
+    from .memory import check_memory
+
+    # the trains and their simulation: refused before work if they cannot fit in memory
+    check_memory("simulation.duration_s", expected, f"{duration_s:g} s of {muscle.n_units} units at up to "
+                 f"{drive.percent.max():g} % drive", "a shorter run, fewer units (anatomy.n_units) or a lower drive",
+                 generate=True)
     unit, t, stop = active_intervals(drive, rte, duration_s)
     rng = np.random.default_rng(seed)
     out_u, out_t = [], []
@@ -323,13 +333,13 @@ class Stimulation:
 
     @classmethod
     def from_pulses(cls, time_s, intensity_mA=None, pulse_width_us=None, params: Parameters | None = None) -> "Stimulation":
-        t = np.asarray(time_s, dtype=float).ravel()
+        t = float_array("input.pulses.time_s", time_s, "times in s").ravel()
         vals = {}
         for name, x in (("intensity_mA", intensity_mA), ("pulse_width_us", pulse_width_us)):
             if x is None:
                 vals[name] = None
                 continue
-            a = np.asarray(x, dtype=float)
+            a = float_array(f"input.pulses.{name}", x)
             if a.ndim > 1 or (a.ndim == 1 and a.size != t.size):
                 raise InputError(f"input.pulses.{name}", f"{a.size} values for {t.size} pulses", "one per pulse, or one for all")
             if np.any(~np.isfinite(a)) or np.any(a < 0):
