@@ -55,7 +55,7 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results folder (new, or this study's with --resume)")
     p.add_argument("--workers", type=_positive_int, metavar="N",
                    help="worker processes of the embedded LocalCluster (default: the cores)")
-    p.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+    p.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster, e.g. tcp://HOST:8786 (default: an embedded LocalCluster)")
     p.add_argument("--resume", action="store_true", help="finish an interrupted study in DIR")
     p.add_argument("--chunk-size", type=_positive_int, metavar="N", help="samples per Dask task (default: auto)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -316,6 +316,6 @@ def register_validate_units(subparsers) -> None:
     s.add_argument("--force", metavar="FORCE.csv", help="time_s,force_N instead of the .mat's ref_signal")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force (not needed)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau, %% MVC (not needed)")
-    s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s (e.g. 0:36 for GM_30)")
+    s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s, e.g. 0:36 for GM_30 (default: the whole record)")
     s.add_argument("--plot", metavar="FIG.png", help="per-unit metrics")
     s.set_defaults(func=_cmd_validate_units)

@@ -29,7 +29,29 @@ class _UsageError(Exception):
     """argparse's complaint, turned into an exception so that main() can print one line."""
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """The help of every command and subcommand (set once, in :class:`_Parser`): each option that
+    takes a value and has a default ends with ``(default: X)``; descriptions are %-formatted like
+    help strings, so ``%%`` prints as ``%`` in both."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (action.option_strings and action.nargs != 0 and "%(default)" not in text
+                and action.default not in (None, argparse.SUPPRESS)):
+            text += (" " if text else "") + "(default: %(default)s)"
+        return text
+
+    def _format_text(self, text):
+        if "%" in text:
+            text = text % dict(prog=self._prog)
+        return super()._format_text(text)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):  # subparsers are _Parser too: one formatter for every command
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # argparse would print the usage block and sys.exit(2)
         raise _UsageError(f"{message} (see `{self.prog} --help`)")
 
@@ -247,6 +269,14 @@ def _cmd_reproduce(args) -> int:
 BUILTIN_COMMANDS = ("simulate", "presets", "reproduce")
 
 
+def _studies_help() -> str:
+    try:
+        from .studies import STUDY_NAMES  # ~3 ms: the package's __init__ only, no study module
+    except ImportError:   # `reproduce` itself says why
+        return "a study of the paper (none installed here)"
+    return "one of " + ", ".join(STUDY_NAMES) + ", or all (every study, and DIR/summary.json)"
+
+
 def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
     p = _Parser(prog=PROG, description="Motor-unit-scale multiscale Hill-type muscle model.")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
@@ -256,7 +286,7 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                        description="Simulate CONFIG.toml and write the time series to OUT.csv.")
     s.add_argument("config", metavar="CONFIG.toml")
     s.add_argument("-o", "--output", required=True, metavar="OUT.csv")
-    s.add_argument("--model", metavar="hill|twitch", help="override simulation.model")
+    s.add_argument("--model", metavar="hill|twitch", help="override simulation.model (default: the config's, else hill)")
     s.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                    help="override a config key (input.*, simulation.*, preset, preset_file) or a "
                         "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
@@ -270,9 +300,10 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_presets)
 
     q = sub.add_parser("reproduce", help="rerun a study of the paper",
-                       description="Rerun one study of the paper (or all) into DIR.")
-    q.add_argument("study", metavar="STUDY")
-    q.add_argument("--out", required=True, metavar="DIR")
+                       description="Rerun one study of the paper (or all) into DIR: its figures and "
+                                   "summary.json go to DIR/STUDY/.")
+    q.add_argument("study", metavar="STUDY", help=_studies_help())
+    q.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     q.set_defaults(func=_cmd_reproduce)
 
     # Commands of the packages built on neuromech (ocp: design-fes; estimation: estimate-drive,

@@ -90,8 +90,8 @@ def register(subparsers) -> None:
                               description="Design the stimulation schedule of CONFIG.toml; write it to -o.")
     p.add_argument("config", metavar="CONFIG.toml")
     p.add_argument("-o", "--output", required=True, metavar="SCHEDULE.csv")
-    p.add_argument("--forces", metavar="FORCES.csv", help="default: <stem>_forces.csv next to -o")
-    p.add_argument("--plot", metavar="FIG.png", help="default: <stem>.png next to -o")
+    p.add_argument("--forces", metavar="FORCES.csv", help="the forces (default: <stem>_forces.csv next to -o)")
+    p.add_argument("--plot", metavar="FIG.png", help="the figure (default: <stem>.png next to -o)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (TOML value)")
     p.set_defaults(func=run)
 

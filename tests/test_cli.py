@@ -347,6 +347,48 @@ def test_no_command_prints_help(capsys):
     assert code == 2 and "simulate" in err
 
 
+def _help_entry(text: str, action) -> str:
+    """The lines of ``--help`` output that describe ``action`` (its option strings, then its help)."""
+    lines = text.splitlines()
+    flag = action.option_strings[0]
+    start = next(i for i, line in enumerate(lines)   # "  --flag X, ...  help" (2 spaces: not a wrapped line)
+                 if line.startswith("  " + flag) and line[2 + len(flag):][:1] in ("", " ", ","))
+    end = start + 1
+    while end < len(lines) and lines[end].startswith(" " * 8) and not lines[end].strip().startswith("-"):
+        end += 1
+    return " ".join(" ".join(lines[start:end]).split())
+
+
+def test_every_help_shows_the_defaults_and_no_double_percent(capsys):
+    """Every command's --help exits 0, prints % as % (never %%), and each option that takes a value
+    and has a default ends with (default: X); flags (store_true) default to off and say nothing."""
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    names = set(sub.choices)
+    assert names >= set(cli.BUILTIN_COMMANDS) | {ep.name for ep in cli._command_plugins()}
+    checked = 0
+    for name, sp in [(None, parser), *sorted(sub.choices.items())]:
+        code, out, err = run(capsys, *([name] if name else []), "--help")
+        assert code == 0 and err == "", (name, err)
+        assert "%%" not in out and "%(" not in out, name
+        for a in sp._actions:
+            if a.option_strings and a.nargs != 0 and a.default not in (None, argparse.SUPPRESS):
+                assert f"(default: {a.default})" in _help_entry(out, a), (name, a.option_strings, out)
+                checked += 1
+    assert checked >= 8   # estimate-drive and identify have 4 each: the loop saw them
+    assert "% MVC" in run(capsys, "estimate-drive", "--help")[1]
+
+
+def test_reproduce_help_lists_the_studies(capsys):
+    from neuromech.studies import STUDY_NAMES
+
+    code, out, _ = run(capsys, "reproduce", "--help")
+    entry = " ".join(out.split())
+    assert code == 0 and all(f" {n}," in entry for n in STUDY_NAMES) and "or all" in entry
+
+
 def test_version(capsys):
     code, out, _ = run(capsys, "--version")
     assert code == 0 and out.strip() == f"neuromech {neuromech.__version__}"
