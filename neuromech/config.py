@@ -14,7 +14,8 @@ Layout (every section but ``[input]`` and ``[simulation]`` is optional)::
     trains = [{ onset_s = 0.02, duration_s = 2.0, frequency_Hz = 50.0, intensity_mA = 3.15 }]
 
     [simulation]
-    duration_s = 2.0                   # s; for spike_trains from a .mat: default the recording
+    duration_s = 2.0                   # s; spike_trains: default the .mat recording's length, or
+                                       # 1 s past a spike CSV's last spike (SPIKE_CSV_TAIL_S)
     dt_s = 1.0e-4                      # s, integration step (default: parameters simulation.dt_s)
     output_dt_s = 1.0e-3               # s, spacing of the output samples (a multiple of dt_s)
     model = "hill"                     # or "twitch"
@@ -28,7 +29,8 @@ Input kinds (times in s, intensities in mA, pulse widths in us, drives in % MVC)
   ramp_down_s, onset_s, rest_after_s}`` or ``drive = {shape = "points", time_s = [...],
   percent = [...]}`` or ``drive_csv = "file.csv"`` (header ``time_s,percent``); ``seed`` (int).
 * ``spike_trains``: ``path = "file.csv" | "file.mat"``, ``format = "auto" | "csv" | "mat"``,
-  ``unit_order = "first_discharge" | "file"`` (.mat only; see :func:`loaders.load_decomposed_mat`),
+  ``unit_order = "first_discharge" | "file"`` (.mat only, default ``first_discharge``, see
+  :func:`loaders.load_decomposed_mat`; a CSV names its pool units itself, so the key is refused there),
   ``pool = "decomposed" | "reconstructed"`` (.mat only): only the decomposed units fire (pool units
   1..m, the default), or the whole pool is reconstructed from them (eq 1-2 driven by the common
   drive of the decomposed units, :mod:`neuromech.reconstruction`; ``[reconstruction]`` parameters).
@@ -89,6 +91,8 @@ DRIVE_SHAPES = {
 }
 SPIKE_FORMATS = ("auto", "csv", "mat")
 UNIT_ORDERS = ("first_discharge", "file")
+#: Default duration of a spike-CSV run past its last spike, s (a .mat recording gives its own length).
+SPIKE_CSV_TAIL_S = 1.0
 SIMULATION_KEYS = ("duration_s", "dt_s", "output_dt_s", "model", "lump")
 #: Config keys whose value is a file path: relative ones resolve against the config's folder,
 #: but against the working directory when given with ``--set`` (the user typed them there).
@@ -454,10 +458,10 @@ class SimulationConfig:
         sim = self.simulation
         if kind == "spike_trains":
             spikes = self._load_spikes(muscle)
+            if sim.duration_s is None and self.recording is None:   # a spike CSV: let the last twitch relax
+                self.simulation = sim = SimulationSettings(spikes.last_time() + SPIKE_CSV_TAIL_S, sim.dt_s,
+                                                           sim.output_dt_s, sim.model, sim.lump)
             if sim.duration_s is None:
-                if self.recording is None:
-                    raise InputError("simulation.duration_s", "missing (only a .mat recording gives a default)",
-                                     "a time > 0 s")
                 rec = self.recording
                 if rec.duration_s <= 0:
                     raise InputError("simulation.duration_s", f"missing, and {rec.source}'s ref_signal is empty",

@@ -119,6 +119,41 @@ def test_mat_example_without_a_path_says_how_to_give_one(tmp_path, capsys):
     assert "--set input.path=FILE" in msg
 
 
+def test_spike_example_runs_on_a_mat_and_on_a_csv_of_the_same_trains(tmp_path, capsys):
+    """The example says it takes a decomposed .mat or a spike CSV: both run as they are (only
+    input.path set), and the same trains give the same force. A .mat runs for its ref_signal's
+    length; a CSV until 1 s past its last spike."""
+    fs = 1000.0
+    pulses = np.empty((1, 2), dtype=object)   # 1-based sample indices; file unit 1 fires second
+    pulses[0, 0] = np.array([[151.0, 251.0, 351.0]])
+    pulses[0, 1] = np.array([[101.0, 201.0, 301.0, 401.0]])
+    scipy.io.savemat(tmp_path / "rec.mat", {"fsamp": np.array([[fs]]), "MUPulses": pulses,
+                                            "ref_signal": np.zeros((1, 1000))})   # 1 s
+    rows = [(1, (i - 1) / fs) for i in (101, 201, 301, 401)] + [(2, (i - 1) / fs) for i in (151, 251, 351)]
+    (tmp_path / "spikes.csv").write_text("unit,time_s\n" + "".join(f"{u},{t:g}\n" for u, t in rows))
+    forces = {}
+    for name in ("rec.mat", "spikes.csv"):
+        out = tmp_path / f"{name}.out.csv"
+        code, _, err = run(capsys, "simulate", EXAMPLES / "spike_trains_from_mat.toml", "-o", out,
+                           "--set", f"input.path={tmp_path / name}")
+        assert code == 0, err
+        assert header(out) == HILL_COLUMNS
+        forces[name] = np.loadtxt(out, delimiter=",", skiprows=1)
+    mat, csv = forces["rec.mat"], forces["spikes.csv"]
+    assert mat[-1, 0] == pytest.approx(1.0) and csv[-1, 0] == pytest.approx(0.4 + 1.0)
+    assert mat[:, 1].max() > 0.01   # the two smallest units fired (0.03 N)
+    n = mat.shape[0]   # the .mat ordered its units by first discharge: pool unit 1 = CSV unit 1
+    np.testing.assert_allclose(csv[:n, :2], mat[:, :2], rtol=1e-9, atol=1e-9)
+
+
+def test_unit_order_is_for_a_mat_only(tmp_path, capsys):
+    (tmp_path / "s.csv").write_text("unit,time_s\n1,0.01\n")
+    cfg = write(tmp_path, "c.toml", _spikes_cfg("s.csv").replace("[simulation]", 'unit_order = "file"\n[simulation]'))
+    out = tmp_path / "o.csv"
+    msg = assert_user_error(capsys, out, "input.unit_order", "simulate", cfg, "-o", out)
+    assert "leave it out for CSV" in msg
+
+
 def test_twitch_columns(tmp_path, capsys):
     out = tmp_path / "tw.csv"
     code, _, err = run(capsys, "simulate", EXAMPLES / "fusion_M1_50Hz.toml", "-o", out, "--model", "twitch",
