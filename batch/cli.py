@@ -63,9 +63,12 @@ def register(subparsers) -> None:
 
 
 def _cmd_study(args) -> int:
+    from neuromech.cli import new_folders_note, note_new_folder
+
     from .runner import run_study
     from .study import load_study
 
+    note_new_folder(args.output)   # the summary says when -o made a new folder
     t0 = time.perf_counter()
     study = load_study(args.study, progress=not args.no_progress)
     summary = run_study(study, args.output, workers=args.workers, scheduler=args.scheduler,
@@ -73,7 +76,7 @@ def _cmd_study(args) -> int:
     wall = time.perf_counter() - t0
     if not summary["complete"]:
         print(f"neuromech: error: study incomplete: {summary['n_rows']} of {study.n_samples} samples have a row "
-              f"(workers lost); rerun with --resume -> {args.output}", file=sys.stderr)
+              f"(workers lost); rerun with --resume -> {args.output}{new_folders_note()}", file=sys.stderr)
         return 1
     failed = summary["n_failed"]
     extra = ""
@@ -81,6 +84,7 @@ def _cmd_study(args) -> int:
         sk = summary["sensitivity"]["skipped"]
         extra = "; indices in sensitivity.csv" + (f" (none for {', '.join(sk)})" if sk else "")
     print(f"neuromech: study {study.kind} of {study.n_samples} samples done in {wall:.1f} s"
-          f"{f', {failed} failed (see the status column)' if failed else ''}{extra} -> {args.output}",
+          f"{f', {failed} failed (see the status column)' if failed else ''}{extra} -> {args.output}"
+          f"{new_folders_note()}",
           file=sys.stderr)
     return 0

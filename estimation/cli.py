@@ -89,6 +89,13 @@ def _check_out(path: str, option: str, figure: bool = False) -> Path:
     return p
 
 
+def _created() -> str:
+    """" (created folder ...)" when the outputs made new folders (the end of the summary line)."""
+    from neuromech.cli import new_folders_note
+
+    return new_folders_note()
+
+
 def _distinct(paths: dict, record: str | None, muscle: str, record_label: str = "FORCE/RECORDING") -> None:
     """Outputs distinct from each other and from every input: the record, the --muscle file, and
     a config's parameter file and input files (read from the config, nothing built yet)."""
@@ -185,7 +192,7 @@ def _cmd_drive(args) -> int:
         est.plot(plot, title=Path(args.force).name)
     print(f"{PROG}: drive from {Path(args.force).name}: {est.time_s.size} knots, peak drive "
           f"{np.max(est.drive_percent):.1f} % of maximal, fit NRMSE {100 * est.nrmse:.2f} %, "
-          f"wall {est.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+          f"wall {est.info['wall_s']:.1f} s -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -274,7 +281,8 @@ def _cmd_identify(args) -> int:
     if plot:
         idn.plot(plot, title=Path(args.recording).name)
     print(idn.summary(), file=sys.stderr)
-    print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+    print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}{_created()}",
+          file=sys.stderr)
     return 0
 
 
@@ -327,7 +335,7 @@ def _cmd_calibrate(args) -> int:
     if plot:
         fit.plot(plot)
     print(fit.summary(), file=sys.stderr)
-    print(f"{PROG}: eq 1 a = {fit.a:.4g} -> {out}", file=sys.stderr)
+    print(f"{PROG}: eq 1 a = {fit.a:.4g} -> {out}{_created()}", file=sys.stderr)
     return 0
 
 

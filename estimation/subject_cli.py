@@ -25,7 +25,7 @@ import numpy as np
 
 from neuromech.errors import InputError, SolverError
 
-from .cli import PROG, _check_out, _distinct, _load_muscle, _parse_window
+from .cli import PROG, _check_out, _created, _distinct, _load_muscle, _parse_window
 
 
 def _recording(path: str, need_force: bool = False):
@@ -120,7 +120,7 @@ def _cmd_calibrate_subject(args) -> int:
     cal.to_toml(out, base, base_kind, overrides)
     if plot:
         cal.plot(plot, title=f"calibration on {Path(args.recording).name}")
-    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}", file=sys.stderr)
+    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -213,7 +213,7 @@ def _cmd_predict_force(args) -> int:
         res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
           f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
-          f"-> {out}", file=sys.stderr)
+          f"-> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -281,7 +281,7 @@ def _cmd_validate_units(args) -> int:
     s = loo.summary()
     print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): median "
           f"nRMSE {s['median_nrmse_percent']:.1f} %, mean r^2 {s['mean_r2']:.3f}, median onset error "
-          f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}", file=sys.stderr)
+          f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}{_created()}", file=sys.stderr)
     return 0
 
 

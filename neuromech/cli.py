@@ -7,7 +7,9 @@
 
 User errors (bad config, parameters, input files, output path) print one line
 ``neuromech: error: <field>: <problem> (allowed: ...)`` to stderr and exit with code 2, before
-anything is written; a failed simulation exits with code 1. No traceback for either.
+anything is written; a failed simulation exits with code 1. No traceback for either. Outputs may
+name folders that do not exist: they are created, and the summary line on stderr names them
+(``(created folder out/new)``).
 """
 from __future__ import annotations
 
@@ -89,6 +91,26 @@ def _check_writable(real: Path, shown, option: str) -> None:
         raise InputError(option, f"{shown}: cannot write in {ancestor} ({e.strerror or e})", "a writable folder") from None
 
 
+#: Folders that this command's outputs will create, as the user spelled them: noted by
+#: check_output / check_output_dir before any work, named by the summary line (new_folders_note),
+#: so that a typo in -o does not go unseen. Cleared by main().
+_NEW_FOLDERS: list[Path] = []
+
+
+def note_new_folder(folder: str | os.PathLike) -> None:
+    """Note ``folder`` if it does not exist yet (an output will create it)."""
+    f = Path(folder)
+    if not f.exists() and f not in _NEW_FOLDERS:
+        _NEW_FOLDERS.append(f)
+
+
+def new_folders_note() -> str:
+    """``" (created folder out/new)"`` for the noted folders that exist now, else ``""``: the end
+    of every writing command's summary line."""
+    made = [str(f) for f in _NEW_FOLDERS if f.is_dir()]
+    return f" (created folder{'s' if len(made) > 1 else ''} {', '.join(made)})" if made else ""
+
+
 def check_output(path: str | os.PathLike, option: str) -> Path:
     """Refuse an output path that cannot be written, before any simulation runs (shared by every
     subcommand; ``option`` names the flag in the one-line error). An existing device or pipe
@@ -104,6 +126,7 @@ def check_output(path: str | os.PathLike, option: str) -> Path:
             raise InputError(option, f"{path}: not writable", "a writable file")
         return p
     _check_writable(Path(os.path.realpath(p)), path, option)
+    note_new_folder(p.parent)
     return p
 
 
@@ -116,6 +139,7 @@ def check_output_dir(path: str | os.PathLike, option: str) -> Path:
     if p.exists() and not p.is_dir():
         raise InputError(option, f"{path}: not a directory", "a folder path")
     _check_writable(Path(os.path.realpath(p)) / "x", path, option)  # files go inside it
+    note_new_folder(p)
     return p
 
 
@@ -203,7 +227,7 @@ def _cmd_simulate(args) -> int:
     print(f"{PROG}: {result.model} model, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
           f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
           f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
-          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else ""), file=sys.stderr)
+          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + new_folders_note(), file=sys.stderr)
     return 0
 
 
@@ -254,13 +278,14 @@ def _cmd_reproduce(args) -> int:
             for name in names if args.study == "all" else (args.study,):
                 t1 = time.perf_counter()
                 studies.run_study(name, out)
-                print(f"{PROG}: study {name} done in {time.perf_counter() - t1:.1f} s -> {out / name}",
-                      file=sys.stderr)
+                print(f"{PROG}: study {name} done in {time.perf_counter() - t1:.1f} s -> {out / name}"
+                      + (new_folders_note() if args.study != "all" else ""), file=sys.stderr)
     except RuntimeError as e:  # run_all: some studies failed (the others' results are written)
         _error(str(e))
         return 1
     if args.study == "all":
-        print(f"{PROG}: all studies done in {time.perf_counter() - t0:.1f} s -> {out}", file=sys.stderr)
+        print(f"{PROG}: all studies done in {time.perf_counter() - t0:.1f} s -> {out}{new_folders_note()}",
+              file=sys.stderr)
     return 0
 
 
@@ -326,6 +351,7 @@ def _command_plugins():
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _NEW_FOLDERS.clear()
     # the entry-point scan costs ~50 ms: skip it when a built-in command is asked for
     parser = build_parser(plugins=not (argv and argv[0] in BUILTIN_COMMANDS))
     try:

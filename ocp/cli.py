@@ -71,7 +71,7 @@ import sys
 import time
 from pathlib import Path
 
-from neuromech.cli import check_distinct_outputs, check_output, check_plot_format
+from neuromech.cli import check_distinct_outputs, check_output, check_plot_format, new_folders_note
 from neuromech.config import check_keys, expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError
 
@@ -245,6 +245,7 @@ def run(args) -> int:
         res.to_csv(out)
     except OSError as e:
         raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
-    print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}",
+    print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}"
+          f"{new_folders_note()}",
           file=sys.stderr)
     return 0

@@ -154,6 +154,20 @@ def test_unit_order_is_for_a_mat_only(tmp_path, capsys):
     assert "leave it out for CSV" in msg
 
 
+def test_simulate_says_which_folders_it_created(tmp_path, capsys, monkeypatch):
+    """-o and --plot create missing folders (a typo must not go unseen): the summary line ends with
+    them; nothing is said once they exist, nor for a failed run (which creates none)."""
+    monkeypatch.chdir(tmp_path)
+    sim = ("simulate", EXAMPLES / "fusion_M1_50Hz.toml", "--set", "simulation.duration_s=0.05")
+    code, _, err = run(capsys, *sim, "-o", "new/deeper/m.csv", "--plot", "figs/m.png")
+    assert code == 0 and Path("new/deeper/m.csv").is_file() and Path("figs/m.png").is_file()
+    assert err.count("\n") == 1 and err.strip().endswith("-> new/deeper/m.csv, figs/m.png (created folders new/deeper, figs)")
+    code, _, err = run(capsys, *sim, "-o", "new/deeper/m.csv", "--plot", "figs/m.png")
+    assert code == 0 and err.strip().endswith("-> new/deeper/m.csv, figs/m.png")
+    code, _, err = run(capsys, *sim, "-o", "typo/m.csv", "--model", "hil")
+    assert code == 2 and "created" not in err and not Path("typo").exists()
+
+
 def test_twitch_columns(tmp_path, capsys):
     out = tmp_path / "tw.csv"
     code, _, err = run(capsys, "simulate", EXAMPLES / "fusion_M1_50Hz.toml", "-o", out, "--model", "twitch",
@@ -478,6 +492,15 @@ def test_reproduce_one_and_all(fake_studies, tmp_path, capsys):
     fake_studies.calls.clear()
     assert run(capsys, "reproduce", "all", "--out", tmp_path)[0] == 0
     assert [c[0] for c in fake_studies.calls] == ["fusion", "fes"]
+
+
+def test_reproduce_says_when_it_created_the_folder(fake_studies, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fake_studies.run_study = lambda name, out_dir: (Path(out_dir) / name).mkdir(parents=True, exist_ok=True)
+    code, _, err = run(capsys, "reproduce", "fes", "--out", "otu/put")
+    assert code == 0 and err.strip().endswith("-> otu/put/fes (created folder otu/put)")
+    code, _, err = run(capsys, "reproduce", "all", "--out", "otu/put")
+    assert code == 0 and "created" not in err
 
 
 def test_reproduce_all_uses_run_all_when_there(fake_studies, tmp_path, capsys):

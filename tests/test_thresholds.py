@@ -125,24 +125,27 @@ def test_rate_table_does_not_depend_on_eq1(monkeypatch):
         assert np.array_equal(x, y)
 
 
-def test_cli_calibrates_and_the_file_simulates(tmp_path):
+def test_cli_calibrates_and_the_file_simulates(tmp_path, capsys):
     from neuromech.cli import main
 
-    out = tmp_path / "gm.toml"
+    out = tmp_path / "new" / "gm.toml"   # -o into a folder that does not exist: made, and said so
     assert main(["calibrate-thresholds", "--muscle", "tibialis_caillet", "--target", "GM", "-o", str(out),
                  "--plot", str(tmp_path / "gm.png")]) == 0
+    assert capsys.readouterr().err.strip().splitlines()[-1].endswith(f"-> {out} (created folder {tmp_path / 'new'})")
     fit = est.fit_threshold_slope(nm.load_preset("tibialis_caillet"), "GM")
     assert load_parameter_file(out)["voluntary"]["a"] == pytest.approx(fit.a, rel=1e-8)
     assert (tmp_path / "gm.png").stat().st_size > 0
     cfg = tmp_path / "run.toml"
-    cfg.write_text(f'preset_file = "{out.name}"\n[simulation]\nduration_s = 0.2\n'
+    cfg.write_text(f'preset_file = "new/{out.name}"\n[simulation]\nduration_s = 0.2\n'
                    '[input]\nkind = "voluntary"\ndrive = { level_percent = 20 }\n')
     assert main(["simulate", str(cfg), "-o", str(tmp_path / "f.csv")]) == 0
     # a measured distribution as CSV: planted thresholds are recovered
     planted = est.model_force_thresholds(nm.load_preset("tibialis_caillet", {"voluntary.a": 20.0}))
     csv = tmp_path / "thr.csv"
     csv.write_text("position,threshold_percent\n" + "".join(f"{x:.6f},{f:.6f}\n" for x, f in zip(positions(400), planted)))
+    capsys.readouterr()
     assert main(["calibrate-thresholds", "--muscle", "tibialis_caillet", "--target", str(csv), "-o", str(out)]) == 0
+    assert "created" not in capsys.readouterr().err   # the folder is there now
     assert load_parameter_file(out)["voluntary"]["a"] == pytest.approx(20.0, rel=1e-3)
 
 
