@@ -55,7 +55,7 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="results folder (new, or this study's with --resume)")
     p.add_argument("--workers", type=_positive_int, metavar="N",
                    help="worker processes of the embedded LocalCluster (default: the cores)")
-    p.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster, e.g. tcp://HOST:8786")
+    p.add_argument("--scheduler", metavar="ADDR", help="run on an existing Dask cluster, e.g. tcp://HOST:8786 (default: an embedded LocalCluster)")
     p.add_argument("--resume", action="store_true", help="finish an interrupted study in DIR")
     p.add_argument("--chunk-size", type=_positive_int, metavar="N", help="samples per Dask task (default: auto)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -63,6 +63,8 @@ def register(subparsers) -> None:
 
 
 def _cmd_study(args) -> int:
+    from neuromech.cli import new_folders_note
+
     from .runner import run_study
     from .study import load_study
 
@@ -86,7 +88,7 @@ def _cmd_study(args) -> int:
     wall = time.perf_counter() - t0
     if not summary["complete"]:
         print(f"neuromech: error: study incomplete: {summary['n_rows']} of {study.n_samples} samples have a row "
-              f"(workers lost); rerun with --resume -> {args.output}", file=sys.stderr)
+              f"(workers lost); rerun with --resume -> {args.output}{new_folders_note()}", file=sys.stderr)
         return 1
     failed = summary["n_failed"]
     extra = ""
@@ -94,6 +96,7 @@ def _cmd_study(args) -> int:
         sk = summary["sensitivity"]["skipped"]
         extra = "; indices in sensitivity.csv" + (f" (none for {', '.join(sk)})" if sk else "")
     print(f"neuromech: study {study.kind} of {study.n_samples} samples done in {wall:.1f} s"
-          f"{f', {failed} failed (see the status column)' if failed else ''}{extra} -> {args.output}",
+          f"{f', {failed} failed (see the status column)' if failed else ''}{extra} -> {args.output}"
+          f"{new_folders_note()}",
           file=sys.stderr)
     return 0

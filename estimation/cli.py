@@ -89,6 +89,13 @@ def _check_out(path: str, option: str, figure: bool = False) -> Path:
     return p
 
 
+def _created() -> str:
+    """" (created folder ...)" when the outputs made new folders (the end of the summary line)."""
+    from neuromech.cli import new_folders_note
+
+    return new_folders_note()
+
+
 def _distinct(paths: dict, record: str | None, muscle: str, record_label: str = "FORCE/RECORDING") -> None:
     """Outputs distinct from each other and from every input: the record, the --muscle file, and
     a config's parameter file and input files (read from the config, nothing built yet)."""
@@ -188,7 +195,7 @@ def _cmd_drive(args) -> int:
         est.plot(plot, title=Path(args.force).name)
     print(f"{PROG}: drive from {Path(args.force).name}: {est.time_s.size} knots, peak drive "
           f"{np.max(est.drive_percent):.1f} % of maximal, fit NRMSE {100 * est.nrmse:.2f} %, "
-          f"wall {est.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+          f"wall {est.info['wall_s']:.1f} s -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -207,11 +214,12 @@ def register_drive(subparsers) -> None:
     s.add_argument("--weight", default="0.01", metavar="W", help="smoothness weight, or lcurve / discrepancy")
     s.add_argument("--bins", type=int, default=8, metavar="N",
                    help="unit bins of the surrogate, [1, 100000] (at most 64 are built; one per unit if fewer units)")
-    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
-    s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default force_N)")
+    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"),
+                   help="unit of the force (default: from the column name, *_N newtons, *_percent or *mvc* %% MVC, else arbitrary; a .mat: arbitrary)")
+    s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default: force_N)")
     s.add_argument("--mvc", type=float, help="MVC in the record's unit (arbitrary-unit force)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau level, %% MVC (arbitrary-unit force)")
-    s.add_argument("--window", metavar="T0:T1", help="use only this time window, s")
+    s.add_argument("--window", metavar="T0:T1", help="use only this time window, s (default: the whole record)")
     s.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     s.add_argument("--observe", choices=("F_c", "F_e"), default="F_c", help="muscle or tendon force")
     s.add_argument("--known", action="store_true", help="decomposed units of a .mat FORCE as known inputs")
@@ -283,7 +291,8 @@ def _cmd_identify(args) -> int:
     if plot:
         idn.plot(plot, title=Path(args.recording).name)
     print(idn.summary(), file=sys.stderr)
-    print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}", file=sys.stderr)
+    print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}{_created()}",
+          file=sys.stderr)
     return 0
 
 
@@ -294,16 +303,18 @@ def register_identify(subparsers) -> None:
     s.add_argument("--muscle", required=True, metavar="CONFIG", help="config (with [input]), parameter file or preset")
     s.add_argument("--params", required=True, metavar="F_max,c1,...", help="parameters to identify")
     s.add_argument("-o", "--output", required=True, metavar="identified.toml")
-    s.add_argument("--bounds", metavar="NAME=LO:HI,...")
-    s.add_argument("--start", metavar="NAME=VALUE,...")
+    s.add_argument("--bounds", metavar="NAME=LO:HI,...",
+                   help="search intervals (default: start/10 to start*10; c3: start +- 1)")
+    s.add_argument("--start", metavar="NAME=VALUE,...", help="start values (default: the --muscle's)")
     s.add_argument("--multistart", type=int, default=0, metavar="N", help="extra seeded starts, [0, 1000]")
     s.add_argument("--seed", type=int, default=0, help="seed of the extra starts, [0, 2^32 - 1]")
     s.add_argument("--step", type=float, default=None, metavar="S",
-                   help="integration step, s (default 0.002; 0.0005 with --observe F_e)")
+                   help="integration step, s (default: 0.002; 0.0005 with --observe F_e)")
     s.add_argument("--observe", choices=("F_c", "F_e"), default="F_c", help="muscle or tendon force")
     s.add_argument("--output-dt", type=float, default=1e-2, metavar="S", help="spacing of the fitted samples, s")
-    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force")
-    s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default force_N)")
+    s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"),
+                   help="unit of the force (default: from the column name, *_N newtons, *_percent or *mvc* %% MVC, else arbitrary; a .mat: arbitrary)")
+    s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default: force_N)")
     s.add_argument("--csv", metavar="table.csv", help="also write the estimates as CSV")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
     s.set_defaults(func=_cmd_identify)
@@ -334,7 +345,7 @@ def _cmd_calibrate(args) -> int:
     if plot:
         fit.plot(plot)
     print(fit.summary(), file=sys.stderr)
-    print(f"{PROG}: eq 1 a = {fit.a:.4g} -> {out}", file=sys.stderr)
+    print(f"{PROG}: eq 1 a = {fit.a:.4g} -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -346,6 +357,6 @@ def register_calibrate(subparsers) -> None:
     s.add_argument("--target", required=True, metavar="TA|GM|FILE.csv",
                    help="literature distribution, or a CSV position,threshold_percent")
     s.add_argument("-o", "--output", required=True, metavar="calibrated.toml")
-    s.add_argument("--bounds", metavar="LO:HI", help="bounds on a (default 1:e RR, e RR = 239 for RR = 88)")
+    s.add_argument("--bounds", metavar="LO:HI", help="bounds on a (default: 1:e*RR, 1:239 for RR = 88)")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
     s.set_defaults(func=_cmd_calibrate)

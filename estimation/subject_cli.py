@@ -25,7 +25,7 @@ import numpy as np
 
 from neuromech.errors import InputError, SolverError
 
-from .cli import PROG, _check_out, _distinct, _load_muscle, _parse_window
+from .cli import PROG, _check_out, _created, _distinct, _load_muscle, _parse_window
 
 
 def _recording(path: str, need_force: bool = False):
@@ -121,7 +121,7 @@ def _cmd_calibrate_subject(args) -> int:
     cal.to_toml(out, base, base_kind, overrides)
     if plot:
         cal.plot(plot, title=f"calibration on {Path(args.recording).name}")
-    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}", file=sys.stderr)
+    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -220,7 +220,7 @@ def _cmd_predict_force(args) -> int:
               "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
           f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
-          f"-> {out}", file=sys.stderr)
+          f"-> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -288,7 +288,7 @@ def _cmd_validate_units(args) -> int:
     s = loo.summary()
     print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): median "
           f"nRMSE {s['median_nrmse_percent']:.1f} %, mean r^2 {s['mean_r2']:.3f}, median onset error "
-          f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}", file=sys.stderr)
+          f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -323,6 +323,6 @@ def register_validate_units(subparsers) -> None:
     s.add_argument("--force", metavar="FORCE.csv", help="time_s,force_N instead of the .mat's ref_signal")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force (not needed)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau, %% MVC (not needed)")
-    s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s (e.g. 0:36 for GM_30)")
+    s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s, e.g. 0:36 for GM_30 (default: the whole record)")
     s.add_argument("--plot", metavar="FIG.png", help="per-unit metrics")
     s.set_defaults(func=_cmd_validate_units)

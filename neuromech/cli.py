@@ -7,7 +7,9 @@
 
 User errors (bad config, parameters, input files, output path) print one line
 ``neuromech: error: <field>: <problem> (allowed: ...)`` to stderr and exit with code 2, before
-anything is written; a failed simulation exits with code 1. No traceback for either.
+anything is written; a failed simulation exits with code 1. No traceback for either. Outputs may
+name folders that do not exist: they are created, and the summary line on stderr names them
+(``(created folder out/new)``).
 """
 from __future__ import annotations
 
@@ -30,7 +32,29 @@ class _UsageError(Exception):
     """argparse's complaint, turned into an exception so that main() can print one line."""
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """The help of every command and subcommand (set once, in :class:`_Parser`): each option that
+    takes a value and has a default ends with ``(default: X)``; descriptions are %-formatted like
+    help strings, so ``%%`` prints as ``%`` in both."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if (action.option_strings and action.nargs != 0 and "%(default)" not in text
+                and action.default not in (None, argparse.SUPPRESS)):
+            text += (" " if text else "") + "(default: %(default)s)"
+        return text
+
+    def _format_text(self, text):
+        if "%" in text:
+            text = text % dict(prog=self._prog)
+        return super()._format_text(text)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):  # subparsers are _Parser too: one formatter for every command
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # argparse would print the usage block and sys.exit(2)
         raise _UsageError(f"{message} (see `{self.prog} --help`)")
 
@@ -87,6 +111,26 @@ def _check_resolvable(p: Path, shown, option: str, allowed: str) -> None:
         raise InputError(option, f"{shown}: {e.strerror or e}", allowed) from None
 
 
+#: Folders that this command's outputs will create, as the user spelled them: noted by
+#: check_output / check_output_dir before any work, named by the summary line (new_folders_note),
+#: so that a typo in -o does not go unseen. Cleared by main().
+_NEW_FOLDERS: list[Path] = []
+
+
+def note_new_folder(folder: str | os.PathLike) -> None:
+    """Note ``folder`` if it does not exist yet (an output will create it)."""
+    f = Path(folder)
+    if not f.exists() and f not in _NEW_FOLDERS:
+        _NEW_FOLDERS.append(f)
+
+
+def new_folders_note() -> str:
+    """``" (created folder out/new)"`` for the noted folders that exist now, else ``""``: the end
+    of every writing command's summary line."""
+    made = [str(f) for f in _NEW_FOLDERS if f.is_dir()]
+    return f" (created folder{'s' if len(made) > 1 else ''} {', '.join(made)})" if made else ""
+
+
 def check_output(path: str | os.PathLike, option: str) -> Path:
     """Refuse an output path that cannot be written, before any simulation runs (shared by every
     subcommand; ``option`` names the flag in the one-line error): empty, a NUL byte, a name too
@@ -107,6 +151,7 @@ def check_output(path: str | os.PathLike, option: str) -> Path:
             raise InputError(option, f"{path}: not writable", "a writable file")
         return p
     _check_writable(Path(os.path.realpath(p)), path, option)
+    note_new_folder(p.parent)
     return p
 
 
@@ -121,6 +166,7 @@ def check_output_dir(path: str | os.PathLike, option: str) -> Path:
     if p.exists() and not p.is_dir():
         raise InputError(option, f"{path}: not a directory", "a folder path")
     _check_writable(Path(os.path.realpath(p)) / "x", path, option)  # files go inside it
+    note_new_folder(p)
     return p
 
 
@@ -236,7 +282,7 @@ def _cmd_simulate(args) -> int:
     print(f"{PROG}: {result.model} model, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
           f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
           f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
-          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else ""), file=sys.stderr)
+          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + new_folders_note(), file=sys.stderr)
     return 0
 
 
@@ -287,19 +333,28 @@ def _cmd_reproduce(args) -> int:
             for name in names if args.study == "all" else (args.study,):
                 t1 = time.perf_counter()
                 studies.run_study(name, out)
-                print(f"{PROG}: study {name} done in {time.perf_counter() - t1:.1f} s -> {out / name}",
-                      file=sys.stderr)
+                print(f"{PROG}: study {name} done in {time.perf_counter() - t1:.1f} s -> {out / name}"
+                      + (new_folders_note() if args.study != "all" else ""), file=sys.stderr)
     except RuntimeError as e:  # run_all: some studies failed (the others' results are written)
         _error(str(e))
         return 1
     if args.study == "all":
-        print(f"{PROG}: all studies done in {time.perf_counter() - t0:.1f} s -> {out}", file=sys.stderr)
+        print(f"{PROG}: all studies done in {time.perf_counter() - t0:.1f} s -> {out}{new_folders_note()}",
+              file=sys.stderr)
     return 0
 
 
 # ----------------------------------------------------------------------------- parser
 
 BUILTIN_COMMANDS = ("simulate", "presets", "reproduce")
+
+
+def _studies_help() -> str:
+    try:
+        from .studies import STUDY_NAMES  # ~3 ms: the package's __init__ only, no study module
+    except ImportError:   # `reproduce` itself says why
+        return "a study of the paper (none installed here)"
+    return "one of " + ", ".join(STUDY_NAMES) + ", or all (every study, and DIR/summary.json)"
 
 
 def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
@@ -311,7 +366,7 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                        description="Simulate CONFIG.toml and write the time series to OUT.csv.")
     s.add_argument("config", metavar="CONFIG.toml")
     s.add_argument("-o", "--output", required=True, metavar="OUT.csv")
-    s.add_argument("--model", metavar="hill|twitch", help="override simulation.model")
+    s.add_argument("--model", metavar="hill|twitch", help="override simulation.model (default: the config's, else hill)")
     s.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                    help="override a config key (input.*, simulation.*, preset, preset_file) or a "
                         "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
@@ -325,9 +380,10 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_presets)
 
     q = sub.add_parser("reproduce", help="rerun a study of the paper",
-                       description="Rerun one study of the paper (or all) into DIR.")
-    q.add_argument("study", metavar="STUDY")
-    q.add_argument("--out", required=True, metavar="DIR")
+                       description="Rerun one study of the paper (or all) into DIR: its figures and "
+                                   "summary.json go to DIR/STUDY/.")
+    q.add_argument("study", metavar="STUDY", help=_studies_help())
+    q.add_argument("--out", required=True, metavar="DIR", help="output folder (created if missing)")
     q.set_defaults(func=_cmd_reproduce)
 
     # Commands of the packages built on neuromech (ocp: design-fes; estimation: estimate-drive,
@@ -350,6 +406,7 @@ def _command_plugins():
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    _NEW_FOLDERS.clear()
     # the entry-point scan costs ~50 ms: skip it when a built-in command is asked for
     parser = build_parser(plugins=not (argv and argv[0] in BUILTIN_COMMANDS))
     try:

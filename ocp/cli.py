@@ -71,7 +71,7 @@ import sys
 import time
 from pathlib import Path
 
-from neuromech.cli import check_distinct_outputs, check_output, check_plot_format
+from neuromech.cli import check_distinct_outputs, check_output, check_plot_format, new_folders_note
 from neuromech.config import check_keys, expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError
 
@@ -90,8 +90,8 @@ def register(subparsers) -> None:
                               description="Design the stimulation schedule of CONFIG.toml; write it to -o.")
     p.add_argument("config", metavar="CONFIG.toml")
     p.add_argument("-o", "--output", required=True, metavar="SCHEDULE.csv")
-    p.add_argument("--forces", metavar="FORCES.csv", help="default: <stem>_forces.csv next to -o")
-    p.add_argument("--plot", metavar="FIG.png", help="default: <stem>.png next to -o")
+    p.add_argument("--forces", metavar="FORCES.csv", help="the forces (default: <stem>_forces.csv next to -o)")
+    p.add_argument("--plot", metavar="FIG.png", help="the figure (default: <stem>.png next to -o)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (TOML value)")
     p.set_defaults(func=run)
 
@@ -245,6 +245,7 @@ def run(args) -> int:
         res.to_csv(out)
     except OSError as e:
         raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
-    print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}",
+    print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}"
+          f"{new_folders_note()}",
           file=sys.stderr)
     return 0

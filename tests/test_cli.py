@@ -119,6 +119,55 @@ def test_mat_example_without_a_path_says_how_to_give_one(tmp_path, capsys):
     assert "--set input.path=FILE" in msg
 
 
+def test_spike_example_runs_on_a_mat_and_on_a_csv_of_the_same_trains(tmp_path, capsys):
+    """The example says it takes a decomposed .mat or a spike CSV: both run as they are (only
+    input.path set), and the same trains give the same force. A .mat runs for its ref_signal's
+    length; a CSV until 1 s past its last spike."""
+    fs = 1000.0
+    pulses = np.empty((1, 2), dtype=object)   # 1-based sample indices; file unit 1 fires second
+    pulses[0, 0] = np.array([[151.0, 251.0, 351.0]])
+    pulses[0, 1] = np.array([[101.0, 201.0, 301.0, 401.0]])
+    scipy.io.savemat(tmp_path / "rec.mat", {"fsamp": np.array([[fs]]), "MUPulses": pulses,
+                                            "ref_signal": np.zeros((1, 1000))})   # 1 s
+    rows = [(1, (i - 1) / fs) for i in (101, 201, 301, 401)] + [(2, (i - 1) / fs) for i in (151, 251, 351)]
+    (tmp_path / "spikes.csv").write_text("unit,time_s\n" + "".join(f"{u},{t:g}\n" for u, t in rows))
+    forces = {}
+    for name in ("rec.mat", "spikes.csv"):
+        out = tmp_path / f"{name}.out.csv"
+        code, _, err = run(capsys, "simulate", EXAMPLES / "spike_trains_from_mat.toml", "-o", out,
+                           "--set", f"input.path={tmp_path / name}")
+        assert code == 0, err
+        assert header(out) == HILL_COLUMNS
+        forces[name] = np.loadtxt(out, delimiter=",", skiprows=1)
+    mat, csv = forces["rec.mat"], forces["spikes.csv"]
+    assert mat[-1, 0] == pytest.approx(1.0) and csv[-1, 0] == pytest.approx(0.4 + 1.0)
+    assert mat[:, 1].max() > 0.01   # the two smallest units fired (0.03 N)
+    n = mat.shape[0]   # the .mat ordered its units by first discharge: pool unit 1 = CSV unit 1
+    np.testing.assert_allclose(csv[:n, :2], mat[:, :2], rtol=1e-9, atol=1e-9)
+
+
+def test_unit_order_is_for_a_mat_only(tmp_path, capsys):
+    (tmp_path / "s.csv").write_text("unit,time_s\n1,0.01\n")
+    cfg = write(tmp_path, "c.toml", _spikes_cfg("s.csv").replace("[simulation]", 'unit_order = "file"\n[simulation]'))
+    out = tmp_path / "o.csv"
+    msg = assert_user_error(capsys, out, "input.unit_order", "simulate", cfg, "-o", out)
+    assert "leave it out for CSV" in msg
+
+
+def test_simulate_says_which_folders_it_created(tmp_path, capsys, monkeypatch):
+    """-o and --plot create missing folders (a typo must not go unseen): the summary line ends with
+    them; nothing is said once they exist, nor for a failed run (which creates none)."""
+    monkeypatch.chdir(tmp_path)
+    sim = ("simulate", EXAMPLES / "fusion_M1_50Hz.toml", "--set", "simulation.duration_s=0.05")
+    code, _, err = run(capsys, *sim, "-o", "new/deeper/m.csv", "--plot", "figs/m.png")
+    assert code == 0 and Path("new/deeper/m.csv").is_file() and Path("figs/m.png").is_file()
+    assert err.count("\n") == 1 and err.strip().endswith("-> new/deeper/m.csv, figs/m.png (created folders new/deeper, figs)")
+    code, _, err = run(capsys, *sim, "-o", "new/deeper/m.csv", "--plot", "figs/m.png")
+    assert code == 0 and err.strip().endswith("-> new/deeper/m.csv, figs/m.png")
+    code, _, err = run(capsys, *sim, "-o", "typo/m.csv", "--model", "hil")
+    assert code == 2 and "created" not in err and not Path("typo").exists()
+
+
 def test_twitch_columns(tmp_path, capsys):
     out = tmp_path / "tw.csv"
     code, _, err = run(capsys, "simulate", EXAMPLES / "fusion_M1_50Hz.toml", "-o", out, "--model", "twitch",
@@ -347,6 +396,48 @@ def test_no_command_prints_help(capsys):
     assert code == 2 and "simulate" in err
 
 
+def _help_entry(text: str, action) -> str:
+    """The lines of ``--help`` output that describe ``action`` (its option strings, then its help)."""
+    lines = text.splitlines()
+    flag = action.option_strings[0]
+    start = next(i for i, line in enumerate(lines)   # "  --flag X, ...  help" (2 spaces: not a wrapped line)
+                 if line.startswith("  " + flag) and line[2 + len(flag):][:1] in ("", " ", ","))
+    end = start + 1
+    while end < len(lines) and lines[end].startswith(" " * 8) and not lines[end].strip().startswith("-"):
+        end += 1
+    return " ".join(" ".join(lines[start:end]).split())
+
+
+def test_every_help_shows_the_defaults_and_no_double_percent(capsys):
+    """Every command's --help exits 0, prints % as % (never %%), and each option that takes a value
+    and has a default ends with (default: X); flags (store_true) default to off and say nothing."""
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    names = set(sub.choices)
+    assert names >= set(cli.BUILTIN_COMMANDS) | {ep.name for ep in cli._command_plugins()}
+    checked = 0
+    for name, sp in [(None, parser), *sorted(sub.choices.items())]:
+        code, out, err = run(capsys, *([name] if name else []), "--help")
+        assert code == 0 and err == "", (name, err)
+        assert "%%" not in out and "%(" not in out, name
+        for a in sp._actions:
+            if a.option_strings and a.nargs != 0 and a.default not in (None, argparse.SUPPRESS):
+                assert f"(default: {a.default})" in _help_entry(out, a), (name, a.option_strings, out)
+                checked += 1
+    assert checked >= 8   # estimate-drive and identify have 4 each: the loop saw them
+    assert "% MVC" in run(capsys, "estimate-drive", "--help")[1]
+
+
+def test_reproduce_help_lists_the_studies(capsys):
+    from neuromech.studies import STUDY_NAMES
+
+    code, out, _ = run(capsys, "reproduce", "--help")
+    entry = " ".join(out.split())
+    assert code == 0 and all(f" {n}," in entry for n in STUDY_NAMES) and "or all" in entry
+
+
 def test_version(capsys):
     code, out, _ = run(capsys, "--version")
     assert code == 0 and out.strip() == f"neuromech {neuromech.__version__}"
@@ -401,6 +492,15 @@ def test_reproduce_one_and_all(fake_studies, tmp_path, capsys):
     fake_studies.calls.clear()
     assert run(capsys, "reproduce", "all", "--out", tmp_path)[0] == 0
     assert [c[0] for c in fake_studies.calls] == ["fusion", "fes"]
+
+
+def test_reproduce_says_when_it_created_the_folder(fake_studies, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fake_studies.run_study = lambda name, out_dir: (Path(out_dir) / name).mkdir(parents=True, exist_ok=True)
+    code, _, err = run(capsys, "reproduce", "fes", "--out", "otu/put")
+    assert code == 0 and err.strip().endswith("-> otu/put/fes (created folder otu/put)")
+    code, _, err = run(capsys, "reproduce", "all", "--out", "otu/put")
+    assert code == 0 and "created" not in err
 
 
 def test_reproduce_all_uses_run_all_when_there(fake_studies, tmp_path, capsys):
