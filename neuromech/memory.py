@@ -1,20 +1,22 @@
 """Memory needed by a run, estimated before any work (issue 13, class 6, first step).
 
-Today a run holds every spike (the voluntary generator's (unit, time) pairs, then the simulation's
-per-spike filter increments, sorted): measured on this project's machine (fusion_M1, 4000 and
-20000 units, 10 s at 50 % MVC: 0.37 and 1.8 million spikes), ~80 bytes per spike to generate the
-trains and ~110 more to simulate them. A run whose estimate exceeds what the machine has free is
-refused with the estimate and how to shrink it, instead of dying with a MemoryError (or the
-kernel's OOM killer) minutes in. Streaming the per-spike work, so that memory grows with the
-units and the outputs only, is not done yet.
+A run holds its spike times (8 bytes a spike, the CSR trains) and, while simulating, each spike's
+step and its place in step order (4 + 4 bytes); the voluntary generator holds (interval, time)
+per spike (12 bytes) until it fills the trains, and the simulation computes the spikes' calcium
+increments one kernel chunk at a time. Measured (peak RSS of ``neuromech simulate``, tibialis,
+75 s at 50 % MVC, 10000 and 20000 units: 8.1 and 16.3 million spikes, 0.32 and 0.57 GB; before
+this, 80 bytes a spike to generate and 110 to simulate): ~30 bytes a spike in all, over a base of
+~70 MB; we plan with 20 to generate and 30 to simulate. A run whose estimate exceeds what the
+machine has free is refused with the estimate and how to shrink it, instead of dying with a
+MemoryError (or the kernel's OOM killer) minutes in. ``python -m benchmarks.bench_memory``.
 """
 from __future__ import annotations
 
 from .errors import InputError
 
 #: Measured bytes per spike (see the module doc).
-BYTES_PER_SPIKE_GENERATE = 80.0
-BYTES_PER_SPIKE_SIMULATE = 110.0
+BYTES_PER_SPIKE_GENERATE = 20.0
+BYTES_PER_SPIKE_SIMULATE = 30.0
 #: Share of the available memory a run may plan to use.
 USABLE = 0.8
 

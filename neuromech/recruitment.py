@@ -196,12 +196,15 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
                  generate=True)
     unit, t, stop = active_intervals(drive, rte, duration_s)
     rng = np.random.default_rng(seed)
-    out_u, out_t = [], []
+    # each round draws the next interval of every live interval (the draw order, hence the trains,
+    # of the seed); a round keeps only (interval, time): 12 bytes a spike
+    rounds_iv, rounds_t = [], []
     live = np.ones(unit.size, dtype=bool)
+    iv_dtype = np.int32 if unit.size < 2 ** 31 else np.int64
     while live.any():
         idx = np.flatnonzero(live)
-        out_u.append(unit[idx])
-        out_t.append(t[idx])
+        rounds_iv.append(idx.astype(iv_dtype))
+        rounds_t.append(t[idx])
         E = drive(t[idx])
         r, p = rte[unit[idx]], pfr[unit[idx]]
         fr = np.minimum(_eq2_line(E, r, p, v["Fr_min_Hz"]), p)
@@ -210,11 +213,31 @@ def voluntary_spike_trains(muscle: Muscle, drive: Drive, params: Parameters, dur
         isi = np.maximum((1.0 + v["isi_cv"] * z) / fr, v["refractory_s"])
         t[idx] = t[idx] + isi
         live[idx] = t[idx] < stop[idx]
-    if out_u:
-        u_all, t_all = np.concatenate(out_u), np.concatenate(out_t)
-    else:
-        u_all, t_all = np.empty(0, dtype=np.int64), np.empty(0)
-    return SpikeTrains.from_pairs(u_all, t_all, muscle.n_units)
+    return _trains_from_rounds(rounds_iv, rounds_t, unit, muscle.n_units)
+
+
+def _trains_from_rounds(rounds_iv, rounds_t, unit: np.ndarray, n_units: int) -> SpikeTrains:
+    """The CSR trains from the generator's rounds, without a sort: the intervals of
+    :func:`active_intervals` come unit by unit and, within a unit, in time order, and every round
+    holds an interval's next spike, so filling each interval's slots round by round leaves every
+    unit's times sorted (the result of ``SpikeTrains.from_pairs`` on the same spikes)."""
+    n_iv = unit.size
+    counts = np.zeros(n_iv, dtype=np.int64)
+    for iv in rounds_iv:
+        counts[iv] += 1                       # an interval appears at most once per round
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    times = np.empty(int(start[-1]))
+    ptr = start[:-1].copy()
+    while rounds_iv:                          # each round freed once placed
+        iv, tr = rounds_iv.pop(0), rounds_t.pop(0)
+        times[ptr[iv]] = tr
+        ptr[iv] += 1
+    per_unit = np.bincount(unit, weights=counts, minlength=n_units).astype(np.int64) if n_iv else \
+        np.zeros(n_units, dtype=np.int64)
+    offsets = np.concatenate([[0], np.cumsum(per_unit)]).astype(np.int64)
+    st = SpikeTrains(int(n_units), times, offsets)
+    st.validate()
+    return st
 
 
 # ----------------------------------------------------------------------------- evoked

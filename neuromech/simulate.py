@@ -10,6 +10,7 @@ every unit its own states (the reference); silent units never leave rest and are
 """
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass
 
@@ -49,14 +50,28 @@ def build_groups(muscle: Muscle, spikes: SpikeTrains, lump: bool = True) -> Grou
     firing = np.flatnonzero(counts > 0)
     keys: dict = {}
     for i in firing:
-        key = (int(muscle.type_index[i]), spikes.unit(i).tobytes()) if lump else (int(muscle.type_index[i]), int(i))
+        if lump:   # a digest, not the train's bytes (a copy of every spike); equal digests are compared
+            tr = spikes.unit(i)
+            base = (int(muscle.type_index[i]), tr.size, hashlib.blake2b(tr.tobytes(), digest_size=16).digest())
+            j = 0
+            while (base + (j,)) in keys and not np.array_equal(spikes.unit(keys[base + (j,)][0]), tr):
+                j += 1
+            key = base + (j,)
+        else:
+            key = (int(muscle.type_index[i]), int(i))
         keys.setdefault(key, []).append(i)
     # sort by type, then by first member (deterministic order)
     items = sorted(keys.items(), key=lambda kv: (kv[0][0], kv[1][0]))
     type_index = np.array([k[0] for k, _ in items], dtype=int)
     members = [np.array(v, dtype=int) for _, v in items]
     weight = np.array([share[m].sum() for m in members])
-    trains = SpikeTrains.from_lists([spikes.unit(m[0]) for m in members]) if members else SpikeTrains.silent(1)
+    first = np.array([m[0] for m in members], dtype=np.int64)
+    if members and all(m.size == 1 for m in members) and np.all(np.diff(first) > 0):
+        # every group one unit, in unit order (types come by size): the groups' trains are the input's
+        # CSR without its silent units, shared, not copied (a voluntary run's spikes are most of its memory)
+        trains = SpikeTrains(len(members), spikes.times, np.append(spikes.offsets[first], spikes.offsets[-1]))
+    else:
+        trains = SpikeTrains.from_lists([spikes.unit(m[0]) for m in members]) if members else SpikeTrains.silent(1)
     silent = float(share[counts == 0].sum())
     return Groups(type_index, weight, trains, members, silent)
 
@@ -71,25 +86,55 @@ def _type_table(params: Parameters, dt: float) -> np.ndarray:
     return np.array(rows)
 
 
-def _events(groups: Groups, params: Parameters, dt: float, decay: np.ndarray):
-    """(global step, group, filter increments (n, 6)) of every spike arrival, sorted by step.
+class _Events:
+    """Spike arrivals as the kernel wants them, made chunk by chunk: (step in the chunk, slot,
+    filter increments (n, 6)). Only each spike's step and the order by step are kept for the whole
+    run (int32 steps and positions: 8 bytes a spike, against the 64 of every spike's increments
+    made up front); the increments are computed for one chunk at a time, element by
+    element with the same expressions, so the events are bit for bit those of the whole-run arrays.
 
     A spike arriving at t_a inside step n (t_n < t_a <= t_{n+1}) must add
     ``filter_weights(t_{n+1} - t_a)`` after the step's decay; the kernel adds it before, so it is
-    divided by the decay ``decay[type]`` here.
+    divided by the decay ``decay[type]`` here. Spikes at step >= ``n_limit`` are dropped.
     """
-    tau_D = params["calcium"]["tau_D_s"]
-    cts = cal.calcium_types(params)
-    g_of = groups.spikes.unit_index()
-    t_a = groups.spikes.times + tau_D
-    n = np.maximum(np.ceil(t_a / dt - 1e-9).astype(np.int64) - 1, 0)
-    elapsed = (n + 1) * dt - t_a
-    w = np.empty((t_a.size, 6))
-    for ti, ct in enumerate(cts):
-        m = groups.type_index[g_of] == ti
-        w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s) / decay[ti]
-    order = np.argsort(n, kind="stable")  # spikes come group by group: ties stay in group order
-    return n[order], g_of[order], w[order]
+
+    BLOCK = 1 << 20   # spikes converted at a time: bounds the float temporaries
+
+    def __init__(self, groups: Groups, params: Parameters, dt: float, decay: np.ndarray, slot: np.ndarray,
+                 n_limit: int, M: int):
+        self.dt, self.decay, self.slot, self.M = dt, decay, slot, M
+        self.tau_D = params["calcium"]["tau_D_s"]
+        self.cts = cal.calcium_types(params)
+        self.type_index = groups.type_index
+        self.times = groups.spikes.times
+        self.offsets = groups.spikes.offsets
+        n = np.empty(self.times.size, dtype=np.int32 if n_limit < 2 ** 31 - 1 else np.int64)
+        for lo in range(0, self.times.size, self.BLOCK):
+            t_a = self.times[lo:lo + self.BLOCK] + self.tau_D
+            n[lo:lo + self.BLOCK] = np.minimum(np.maximum(np.ceil(t_a / dt - 1e-9).astype(np.int64) - 1, 0), n_limit)
+        self.n = n
+        # spikes come group by group: ties stay in group order (stable); steps >= n_limit sort last
+        order = np.argsort(n, kind="stable")
+        self.order = order.astype(np.int32) if order.size < 2 ** 31 else order
+        del order
+        counts = np.bincount(n, minlength=n_limit + 1)[:n_limit]
+        n_chunks = -(-n_limit // M)
+        per_chunk = np.add.reduceat(counts, np.arange(0, n_limit, M)) if n_limit else np.zeros(0, np.int64)
+        self.bounds = np.concatenate([[0], np.cumsum(per_chunk)]).astype(np.int64)[:n_chunks + 1]
+
+    def chunk(self, c: int):
+        """(step - c M, slot, increments (k, 6)) of the spikes of chunk ``c``, in step order."""
+        idx = self.order[self.bounds[c]:self.bounds[c + 1]]
+        n = self.n[idx].astype(np.int64)
+        g = np.searchsorted(self.offsets, idx, side="right") - 1
+        t_a = self.times[idx] + self.tau_D
+        elapsed = (n + 1) * self.dt - t_a
+        w = np.empty((idx.size, 6))
+        ti_of = self.type_index[g]
+        for ti, ct in enumerate(self.cts):
+            m = ti_of == ti
+            w[m] = cal.filter_weights(elapsed[m], ct.tau_1_s, ct.tau_2_s) / self.decay[ti]
+        return n - c * self.M, self.slot[g], w
 
 
 #: Each type block of the kernel starts on a multiple of this many slots, so that even a block of a
@@ -202,13 +247,9 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     n_chunks = -(-n_steps // M)
     slot, ts, n_cap = _layout(groups)
     TP = _type_table(params, dt)
-    ev_n, ev_g, ev_w = _events(groups, params, dt, TP[:, :6])
-    ev_g = slot[ev_g]
-    keep = ev_n < n_chunks * M
-    ev_n, ev_g, ev_w = ev_n[keep], ev_g[keep], ev_w[keep]
-    chunk_of = ev_n // M
-    bounds = np.searchsorted(chunk_of, np.arange(n_chunks + 1))
-    e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if ev_n.size else 1)
+    events = _Events(groups, params, dt, TP[:, :6], slot, n_chunks * M, M)
+    bounds = events.bounds
+    e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if bounds[-1] else 1)
     W = np.zeros(n_cap)  # padding slots: weight 0, no spikes, stay at rest
     W[slot] = groups.weight
     mp = muscle_parameter_vector(params, dt)
@@ -222,7 +263,7 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
         records, unit_F, unit_k, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,
-                                                    (ev_n, ev_g, ev_w), bounds, slot if per_unit else None)
+                                                    events, bounds, slot if per_unit else None)
         if xmax <= scheme.TAYLOR_X_MAX or exp_mode == "exact":
             break  # else the polynomial phi_1 left its range: redo with libm's exp
     rec = np.concatenate(records)[: n_steps // rec_every]
@@ -280,7 +321,6 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
     the recorded rows of every chunk, the unit forces and stiffnesses after each chunk when
     ``slot`` is given, and the largest r*dt met (stops early once it leaves the Taylor range).
     """
-    ev_n, ev_g, ev_w = events
     M = shape.m_steps
     X = X0.ravel().copy()
     ev = np.zeros((8, shape.e_cap))
@@ -294,11 +334,11 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
     records, unit_F, unit_k, xmax = [], [], [], 0.0
     Xs = X.reshape(len(kernel.STATE_ROWS), -1)
     for c in range(bounds.size - 1):
-        lo, hi = bounds[c], bounds[c + 1]
-        k = hi - lo
-        ev[0, :k] = ev_n[lo:hi] - c * M
-        ev[1, :k] = ev_g[lo:hi]
-        ev[2:, :k] = ev_w[lo:hi].T
+        ev_n, ev_g, ev_w = events.chunk(c)
+        k = ev_n.size
+        ev[0, :k] = ev_n
+        ev[1, :k] = ev_g
+        ev[2:, :k] = ev_w.T
         n_ev[0] = k
         f_eval()
         records.append(rec_buf.reshape(-1, len(kernel.RECORD)).copy())
