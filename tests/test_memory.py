@@ -15,8 +15,8 @@ def _pool(n_units=2000):
 
 def test_a_voluntary_run_needs_tens_of_bytes_a_spike():
     """Traced numpy memory, measured 21 bytes a spike to generate and 29 more to simulate (0.75
-    million spikes); the whole-run arrays of (unit, time) pairs and per-spike calcium increments
-    took ~80 and ~110."""
+    million spikes); the code before, with whole-run arrays of (unit, time) pairs and per-spike
+    calcium increments, measured 77 and 193 on this test."""
     p, m = _pool(5000)
     drive = nm.Drive.ramp_plateau_ramp(50.0, ramp_up_s=2.0, plateau_s=11.0, ramp_down_s=2.0)
     tracemalloc.start()
