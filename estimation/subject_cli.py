@@ -273,8 +273,9 @@ def _cmd_validate_units(args) -> int:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(LOO_COLUMNS)
     for u, m in zip(loo.unit, loo.metrics):
-        w.writerow([int(u), m.n_discharges, f"{m.nrmse_percent:.6g}", f"{m.r2:.6g}", f"{m.onset_error_s:.6g}",
-                    f"{m.offset_error_s:.6g}"])
+        # no predicted discharge: the onset and offset errors are empty cells, not NaN
+        w.writerow([int(u), m.n_discharges, f"{m.nrmse_percent:.6g}", f"{m.r2:.6g}",
+                    *(f"{x:.6g}" if np.isfinite(x) else "" for x in (m.onset_error_s, m.offset_error_s))])
     sb = io.StringIO()
     ws = csv.writer(sb, lineterminator="\n")
     ws.writerow(("unit", "time_s"))

@@ -427,6 +427,10 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
                          ">= 3 units (each is predicted from the others)")
     ft = np.asarray(force_time_s, dtype=float)
     f = np.asarray(force, dtype=float)
+    if ft.ndim != 1 or ft.shape != f.shape or ft.size < 2:
+        raise InputError("force", f"{ft.size} times for {f.size} samples", "two equal 1-D arrays, >= 2 samples")
+    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
+        raise InputError("force", "NaN or infinite sample", "finite values")
     grid = discharge_rate_grid(duration_s, metric_dt_s or RATE_GRID_DT_S)
     f_rec = np.array([np.interp(tr[0], ft, f) for tr in used_trains])
     preds, mets = [], []

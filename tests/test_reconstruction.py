@@ -659,3 +659,10 @@ def test_ref_signal_is_needed_only_where_the_force_is_read(tmp_path, capsys, tru
     code, _, err = run(capsys, "validate-units", mat, "--muscle", files["cfg"], "--force", files["force"],
                        "-o", loo, "--spikes", spk)
     assert code == 0 and loo.exists(), err
+
+
+def test_leave_one_out_refuses_a_force_with_nan(truth):
+    f = truth.result.force_N.copy()
+    f[10] = np.nan
+    with pytest.raises(nm.InputError, match="NaN"):
+        rc.leave_one_out(truth.trains, truth.result.time_s, f, DUR)
