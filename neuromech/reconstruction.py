@@ -324,8 +324,8 @@ def drive_anchor(drive: CommonDrive) -> float:
     :data:`ANCHOR_UNITS` lowest decomposed thresholds. The drive's own zero is arbitrary (its gauge
     follows the decomposed units' mix); relative to its lowest recruits it is not. Chosen by
     cross-validation over unit subsets against the gauge itself, the mean threshold and the lowest
-    one (force NRMSE over four calibrate/predict pairs 9.6 % against 17.2, 12.3 and 12.7 %,
-    docs/real-data.md); anchors that follow the plateau were more stable still but would erase
+    one (force NRMSE over four calibrate/predict pairs, mean 9.6 % against 17.2, 12.3 and 12.7 %,
+    the last with another rate law; docs/real-data.md); anchors that follow the plateau were more stable still but would erase
     the contraction's level, which is what a prediction at another force level needs."""
     th = np.sort(drive.recruit_Hz)
     return float(th[:ANCHOR_UNITS].mean())
