@@ -19,6 +19,7 @@ from typing import Any, Mapping
 import numpy as np
 
 import neuromech
+from neuromech.cache import file_sha256
 from neuromech.config import PATH_KEYS, SimulationConfig, check_keys, expect_table, path_values, read_toml
 from neuromech.errors import MAX_SEED, InputError
 from neuromech.simulate import check_stability
@@ -76,14 +77,6 @@ def _int(where: str, v: Any, lo: int, hi: int = MAX_SAMPLES) -> int:
     if not lo <= v <= hi:
         raise InputError(where, f"{v} out of range", f"[{lo}, {hi}]")
     return int(v)
-
-
-def _sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _known_hint(name: str) -> str:
@@ -362,7 +355,7 @@ def _hashable_base(raw: dict) -> dict:
         holder, k = (raw, head) if not tail else (raw.get(head), tail)
         if isinstance(holder, dict) and isinstance(holder.get(k), str):
             f = Path(holder[k])
-            holder[k] = {"file": f.name, "sha256": _sha256_file(f) if f.is_file() else None}
+            holder[k] = {"file": f.name, "sha256": file_sha256(f) if f.is_file() else None}
     return raw
 
 
@@ -514,7 +507,7 @@ def study_from_dict(raw: Mapping, base_dir: str | os.PathLike = ".", source: Pat
                              f"[0, {sim.duration_s:g}] s (base simulation.duration_s)")
         if not fr.max() > fr.min():
             raise InputError("outputs.reference_csv", "constant curve: NRMSE (eq 29) undefined", "a varying curve")
-        ref, ref_digest = (tr, fr), _sha256_file(rpath)
+        ref, ref_digest = (tr, fr), file_sha256(rpath)
     default_names = [n for n, (models, _) in OUTPUTS.items() if model in models and (n != "nrmse" or ref)]
     names = o.get("names", default_names)
     if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):

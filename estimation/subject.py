@@ -21,19 +21,17 @@ not how they vary across days.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 import neuromech as nm
 from neuromech.errors import InputError, SolverError
-from neuromech.reconstruction import predict_force, reconstruct_pool, reconstruction_settings
+from neuromech.reconstruction import predict_force, reconstruction_settings
 
-__all__ = ["SubjectCalibration", "calibrate_subject", "FIT_NAMES", "sha256"]
+__all__ = ["SubjectCalibration", "calibrate_subject", "check_force", "FIT_NAMES"]
 
 #: Fitted parameter keys, in order, with their bounds; the gain s only with ``fit_gain=True``:
 #: one contraction does not pin it (a ridge with F_max: on half of TA_35_D's units the fit went to
@@ -49,14 +47,6 @@ FIT_OUTPUT_DT_S = 0.01
 GRID_GAIN = (0.08, 0.12, 0.18, 0.27, 0.4, 0.6, 0.9)
 GRID_OFFSET = (-10.0, -8.0, -6.0, -4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0)
 GRID_DT_S = 1e-3
-
-
-def sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 @dataclass
@@ -146,24 +136,16 @@ def _correlation_samples(r: np.ndarray) -> float:
     return tau
 
 
-#: The largest force a record may hold, N (the schema's F_max bound: no muscle pulls more).
-MAX_FORCE_N = 2e4
-
-
 def check_force(force_time_s, force_N, field: str = "force") -> tuple[np.ndarray, np.ndarray]:
-    """The calibration force as float arrays, checked: equal 1-D, >= 2 samples, finite, varying,
-    within [-MAX_FORCE_N, MAX_FORCE_N] N (a record in mN or raw amplifier units is refused)."""
-    ft = np.asarray(force_time_s, dtype=float)
-    f = np.asarray(force_N, dtype=float)
-    if ft.ndim != 1 or ft.shape != f.shape or ft.size < 2:
-        raise InputError(field, "time and force of different lengths", "two equal 1-D arrays, >= 2 samples")
-    if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
-        raise InputError(field, "NaN or infinite sample", "finite values")
-    if np.ptp(f) <= 0:
+    """The calibration force as float arrays, checked as every force record is
+    (:class:`estimation.recording.ForceRecording`: equal 1-D arrays, finite, increasing and uniform
+    time, a magnitude within ``MAX_FORCE["N"]``), and varying (a constant force pins nothing)."""
+    from .recording import ForceRecording
+
+    rec = ForceRecording(force_time_s, force_N, unit="N", source=field)
+    if np.ptp(rec.force) <= 0:
         raise InputError(field, "constant force", "a contraction (varying force)")
-    if np.max(np.abs(f)) > MAX_FORCE_N:
-        raise InputError(field, f"a force of {np.max(np.abs(f)):.3g} N", f"|force| <= {MAX_FORCE_N:g} N (in N?)")
-    return ft, f
+    return rec.time_s, rec.force
 
 
 def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, duration_s: float,
@@ -185,10 +167,9 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     names = FIT_NAMES if fit_gain else FIT_NAMES[:2]
     grid_dt = FIT_OUTPUT_DT_S
     n_eval = [0]
-    muscle = nm.Muscle.from_parameters(params)
     # the uncalibrated start: eq 2's gain, the lowest decomposed units at the pool's first threshold
-    start_pool = reconstruct_pool(trains, muscle, params, duration_s)
-    x0 = np.array([params["mechanics"]["F_max_N"], start_pool.drive_offset_Hz, start_pool.drive_gain_Hz_per_percent])
+    st = reconstruction_settings(params)
+    x0 = np.array([params["mechanics"]["F_max_N"], st["drive_offset_Hz"], st["drive_gain_Hz_per_percent"]])
 
     def run(x, dt_s=FIT_DT_S):
         p = params.override(dict(zip(names, (float(v) for v in x))))

@@ -87,7 +87,9 @@ def _check_subject(spec: str) -> dict | None:
 # ----------------------------------------------------------------------------- calibrate-subject
 
 def _cmd_calibrate_subject(args) -> int:
-    from .subject import calibrate_subject, sha256
+    from neuromech.cache import file_sha256
+
+    from .subject import calibrate_subject
 
     out = _check_out(args.output, "-o")
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
@@ -115,8 +117,8 @@ def _cmd_calibrate_subject(args) -> int:
         print(f"{PROG}: calibrate-subject: {e}", file=sys.stderr)
         return 1
     base_kind, base, overrides = _base_of(args.muscle)
-    cal.provenance = {"recording": str(Path(args.recording).resolve()), "recording_sha256": sha256(args.recording),
-                      "force": str(Path(args.force).resolve()), "force_sha256": sha256(args.force),
+    cal.provenance = {"recording": str(Path(args.recording).resolve()), "recording_sha256": file_sha256(args.recording),
+                      "force": str(Path(args.force).resolve()), "force_sha256": file_sha256(args.force),
                       "muscle": str(args.muscle), "duration_s": duration}
     cal.to_toml(out, base, base_kind, overrides)
     if plot:
@@ -202,8 +204,10 @@ def _cmd_predict_force(args) -> int:
         duration = args.duration
     elif rec.force.size:
         duration = rec.duration_s
-    else:   # no ref_signal: the record ends a second after its last discharge
-        duration = hi + 1.0
+    else:   # no ref_signal: as a spike CSV, the run ends SPIKE_CSV_TAIL_S after the last discharge
+        from neuromech.config import SPIKE_CSV_TAIL_S
+
+        duration = hi + SPIKE_CSV_TAIL_S
     if not (np.isfinite(duration) and duration > 0):
         raise InputError("--duration", f"{duration!r}", "> 0 s")
     if hi >= duration:

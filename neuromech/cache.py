@@ -33,6 +33,11 @@ def sidecar(path: Path) -> Path:
     return path.with_name(path.name + ".sha256")
 
 
+def file_sha256(path) -> str:
+    """The SHA-256 of a file's bytes (hex), read in 1 MiB blocks."""
+    return _digest(Path(path))[1]
+
+
 def _digest(path: Path) -> tuple[int, str]:
     h = hashlib.sha256()
     n = 0

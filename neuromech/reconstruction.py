@@ -311,7 +311,7 @@ def _usable(trains: Sequence[np.ndarray], field_name: str) -> tuple[list[np.ndar
             warn.append(f"{field_name}: unit {j + 1} has {np.asarray(tr).size} discharge(s), fewer than "
                         f"{MIN_DISCHARGES}: skipped")
     if not keep:
-        raise InputError(field_name, f"no unit has >= {MIN_DISCHARGES} discharges", f">= 1 such unit")
+        raise InputError(field_name, f"no unit has >= {MIN_DISCHARGES} discharges", ">= 1 such unit")
     return [np.asarray(trains[j], dtype=float) for j in keep], np.array(keep, dtype=np.int64), warn
 
 

@@ -248,8 +248,7 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     slot, ts, n_cap = _layout(groups)
     TP = _type_table(params, dt)
     events = _Events(groups, params, dt, TP[:, :6], slot, n_chunks * M, M)
-    bounds = events.bounds
-    e_cap = kernel.pow2_at_least(int(np.diff(bounds).max()) if bounds[-1] else 1)
+    e_cap = kernel.pow2_at_least(int(np.diff(events.bounds).max()) if events.bounds[-1] else 1)
     W = np.zeros(n_cap)  # padding slots: weight 0, no spikes, stay at rest
     W[slot] = groups.weight
     mp = muscle_parameter_vector(params, dt)
@@ -263,7 +262,7 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
         records, unit_F, unit_k, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,
-                                                    events, bounds, slot if per_unit else None)
+                                                    events, slot if per_unit else None)
         if xmax <= scheme.TAYLOR_X_MAX or exp_mode == "exact":
             break  # else the polynomial phi_1 left its range: redo with libm's exp
     rec = np.concatenate(records)[: n_steps // rec_every]
@@ -313,7 +312,7 @@ def check_physical(res: Result) -> None:
 
 
 def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W: np.ndarray,
-                TP: np.ndarray, mp: np.ndarray, ts: np.ndarray, events, bounds: np.ndarray,
+                TP: np.ndarray, mp: np.ndarray, ts: np.ndarray, events: "_Events",
                 slot: np.ndarray | None):
     """Call the chunk Function once per chunk of ``shape.m_steps`` steps.
 
@@ -321,7 +320,6 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
     the recorded rows of every chunk, the unit forces and stiffnesses after each chunk when
     ``slot`` is given, and the largest r*dt met (stops early once it leaves the Taylor range).
     """
-    M = shape.m_steps
     X = X0.ravel().copy()
     ev = np.zeros((8, shape.e_cap))
     n_ev = np.zeros(1)
@@ -333,7 +331,7 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
         buf.set_res(i, memoryview(a))
     records, unit_F, unit_k, xmax = [], [], [], 0.0
     Xs = X.reshape(len(kernel.STATE_ROWS), -1)
-    for c in range(bounds.size - 1):
+    for c in range(events.bounds.size - 1):
         ev_n, ev_g, ev_w = events.chunk(c)
         k = ev_n.size
         ev[0, :k] = ev_n
