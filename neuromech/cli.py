@@ -419,8 +419,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    import warnings
+
+    from .errors import NeuromechWarning
+
+    plain = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):   # ours: one line, no source
+        if issubclass(category, NeuromechWarning):
+            print(f"neuromech: warning: {message}", file=sys.stderr)
+        else:
+            plain(message, category, filename, lineno, file, line)
+
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", NeuromechWarning)
+            warnings.showwarning = show
+            return args.func(args)
     except InputError as e:
         _error(str(e))
         return 2

@@ -9,6 +9,10 @@ Layout (every section but ``[input]`` and ``[simulation]`` is optional)::
     [parameters]                       # overrides, same nested layout as a preset
     mechanics = { F_max_N = 350.0 }
 
+    [fatigue]                          # optional: per-unit fatigue (neuromech.fatigue), off by default
+    enabled = true                     # the preset's per-type values; override them per type:
+    FF = { fatigue_per_discharge = 4e-3, recovery_time_constant_s = 150.0 }
+
     [input]
     kind = "stimulation"               # "stimulation" | "voluntary" | "spike_trains"
     trains = [{ onset_s = 0.02, duration_s = 2.0, frequency_Hz = 50.0, intensity_mA = 3.15 }]
@@ -70,7 +74,8 @@ __all__ = ["SimulationConfig", "SimulationSettings", "load_config", "dump_parame
 
 #: ``[calibration]``: what a subject file (``neuromech calibrate-subject``) was fitted on; read by
 #: predict-force, ignored by the other commands.
-TOP_KEYS = ("description", "preset", "preset_file", "parameters", "input", "simulation", "calibration")
+TOP_KEYS = ("description", "preset", "preset_file", "parameters", "input", "simulation", "calibration",
+            "fatigue")
 INPUT_KINDS = ("stimulation", "voluntary", "spike_trains")
 MODELS = ("hill", "twitch")
 #: Allowed keys of ``[input]`` for each kind.
@@ -226,6 +231,12 @@ def parameters_from_config(raw: Mapping, base_dir: Path, param_sets: Mapping[str
         source = str(path)
     over = raw.get("parameters", {})
     over = _flatten_overrides(expect_table("parameters", over))
+    if "fatigue" in raw:   # [fatigue] is [parameters.fatigue] (neuromech.fatigue): enabled, per-type values
+        fat = _flatten_overrides(expect_table("fatigue", raw["fatigue"]), "fatigue.")
+        clash = sorted(set(fat) & set(over))
+        if clash:
+            raise InputError(clash[0], "given both in [fatigue] and in [parameters]", "one of them")
+        over.update(fat)
     over.update(param_sets or {})
     return (base.override(over) if over else base), source
 

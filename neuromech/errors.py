@@ -62,6 +62,10 @@ class PhysicalDomainError(InputError):
     line naming the quantity and the time; the CLI exits 2 and writes nothing (an InputError)."""
 
 
+class NeuromechWarning(UserWarning):
+    """A problem that does not stop the work (the CLI prints it as one ``neuromech: warning:`` line)."""
+
+
 class SolverError(RuntimeError):
     """A numerical solver failed; carries its status."""
 

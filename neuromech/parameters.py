@@ -178,6 +178,13 @@ def _schema() -> dict[str, Field]:
         s[f"twitch.{t}.T_c_s"] = _pos(f"{t} contraction time", hi=1.0)
         s[f"twitch.{t}.T_hr_s"] = _pos(f"{t} half-relaxation time", hi=5.0)
         s[f"twitch.{t}.F_max_N"] = _pos(f"{t} twitch peak", hi=1e4)
+        # neuromech.fatigue (F1-F2): one discharge removes at most all the remaining capacity; the
+        # presets' 3e-5..5e-3. Recovery: 1 s .. 1 day (the presets' 127 s, Ding et al. 2003)
+        s[f"fatigue.{t}.fatigue_per_discharge"] = _pos(f"{t} fraction of the remaining force capacity "
+                                                       "one discharge removes (kappa)", hi=1.0)
+        s[f"fatigue.{t}.recovery_time_constant_s"] = Field(float, 1.0, 86400.0, doc=f"{t} recovery time "
+                                                           "constant of the fatigue (tau_rec), s")
+    s["fatigue.enabled"] = Field(bool, doc="per-unit fatigue and recovery (neuromech.fatigue)")
     return s
 
 
@@ -187,7 +194,10 @@ SCHEMA: dict[str, Field] = _schema()
 OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervation_ratio",
                        "anatomy.innervation_ratio_range", "anatomy.innervation_profile",
                        "twitch.scale_by_fibres", "simulation.dt_s", "reconstruction.drive_offset_Hz",
-                       "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz")
+                       "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz",
+                       "fatigue.enabled",
+                       *(f"fatigue.{t}.{k}" for t in TYPES for k in ("fatigue_per_discharge",
+                                                                    "recovery_time_constant_s")))
 
 #: Keys of a sub-muscle entry (``[[anatomy.submuscles]]``).
 SUBMUSCLE_SCHEMA = {
@@ -266,7 +276,9 @@ class Parameters(dict):
             if key not in SCHEMA and not key.startswith("anatomy.submuscles"):
                 raise InputError(key, "unknown parameter", _known_keys_hint(key))
             _set_dotted(data, key, value)
-        return Parameters(data, name=self.name)
+        out = Parameters(data, name=self.name)
+        _warn_unused_fatigue(changes, out)
+        return out
 
     # -- validation -----------------------------------------------------------
     def validate(self) -> None:
@@ -335,6 +347,20 @@ class Parameters(dict):
         an = self.get("anatomy", {})
         if "n_units" not in an and "submuscles" not in an:
             raise InputError("anatomy.n_units", f"missing from {source} (or give anatomy.submuscles)", ">= 1")
+
+
+def _warn_unused_fatigue(changes: Mapping[str, Any], params: "Parameters") -> None:
+    """Fatigue parameters set while ``fatigue.enabled`` is false are accepted (a config may keep its
+    per-type values and switch fatigue off) but have no effect: say so (a NeuromechWarning)."""
+    keys = [k for k in changes if k.startswith("fatigue.") and k != "fatigue.enabled"]
+    if keys and not params.get("fatigue", {}).get("enabled", False):
+        import warnings
+
+        from .errors import NeuromechWarning
+
+        warnings.warn(f"{keys[0]}{' (and %d more)' % (len(keys) - 1) if len(keys) > 1 else ''} set while "
+                      "fatigue.enabled = false: no effect (set fatigue.enabled = true to use it)",
+                      NeuromechWarning, stacklevel=3)
 
 
 #: Deepest nesting of tables and arrays a TOML input (config, parameter file, study, ``--set``

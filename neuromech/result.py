@@ -20,6 +20,9 @@ HILL_COLUMNS = ("time_s", "force_N", "tendon_force_N", "stiffness_N_per_m", "str
                 "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N",
                 "active_fraction", "relaxing_fraction", "relaxed_fraction")
 TWITCH_COLUMNS = ("time_s", "force_N", "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N")
+#: Added to the hill columns when fatigue is on (neuromech.fatigue): the type's mean fatigue over
+#: its units, a fraction of the force capacity lost (0 = fresh).
+FATIGUE_COLUMNS = tuple(f"fatigue_{t}" for t in TYPES)
 
 
 def atomic_write(path: str | os.PathLike, write, suffix: str = "") -> None:
@@ -101,7 +104,9 @@ class Result:
 
     @property
     def columns(self) -> tuple[str, ...]:
-        return HILL_COLUMNS if self.model == "hill" else TWITCH_COLUMNS
+        if self.model != "hill":
+            return TWITCH_COLUMNS
+        return HILL_COLUMNS + FATIGUE_COLUMNS if FATIGUE_COLUMNS[0] in self.series else HILL_COLUMNS
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.series[key]
@@ -140,7 +145,8 @@ class Result:
         import matplotlib.pyplot as plt
 
         t = self.time_s
-        rows = 1 if self.model == "twitch" else 4
+        fatigue = self.model == "hill" and FATIGUE_COLUMNS[0] in self.series
+        rows = 1 if self.model == "twitch" else 4 + fatigue
         fig, axes = plt.subplots(rows, 1, figsize=(8, 2.2 * rows + 0.6), sharex=True, squeeze=False)
         axes = axes[:, 0]
         ax = axes[0]
@@ -161,6 +167,12 @@ class Result:
                 axes[3].plot(t, self.series[c], label=lab)
             axes[3].set_ylabel("fibre fraction")
             axes[3].legend(fontsize=7)
+        if fatigue:
+            for typ in TYPES:
+                axes[4].plot(t, self.series[f"fatigue_{typ}"], lw=0.9, label=typ)
+            axes[4].set_ylabel("fatigue (capacity lost)")
+            axes[4].set_ylim(bottom=0.0)
+            axes[4].legend(fontsize=7, ncol=4)
         axes[-1].set_xlabel("time (s)")
         if title:
             axes[0].set_title(title)

@@ -25,6 +25,7 @@ import math
 import casadi as ca
 
 from . import calcium as cal
+from . import fatigue as fat
 from . import mechanics as mech
 
 #: Parameters shared by every unit of a type (d_j = exp(-lambda_j dt): the calcium filter decays).
@@ -157,7 +158,7 @@ def unit_exact_step(k, F, r, s_k, s_F, cc, dt, exp_mode: str = "exact"):
 
 
 def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor",
-                        activation_width: float | None = None) -> ca.Function:
+                        activation_width: float | None = None, fatigue: bool = False) -> ca.Function:
     """One step of one unit or lumped group of fibre share ``w``.
 
     State: c (6 calcium filters, eq 5), u (calcium at t_n), k, F. A spike arriving inside the
@@ -166,16 +167,20 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     constants (TYPE_PARAMS). ``exp_mode``: "taylor" (r dt <= TAYLOR_X_MAX, checked by the kernel)
     or "exact". ``activation_width``: None (the exact step average, :func:`active_integral`) or
     the width of the rounded eq-6 switch as a fraction of U_c (:func:`active_integral_smooth`).
+    ``fatigue=True``: the unit also carries its fatigue state f (:mod:`neuromech.fatigue`), an
+    extra last input ``f`` and output ``f1``; ``tp`` then ends with ``fatigue.TYPE_PARAMS``; the
+    capacity (1 - f) at mid-step scales the unit's shares of F_max and k_max, and ``x`` is the
+    larger of eq 23's and the fatigue step's r dt (both use phi_1).
     """
     c = ca.SX.sym("c", 6)
     u0 = ca.SX.sym("u")
     k = ca.SX.sym("k")
     F = ca.SX.sym("F")
     w = ca.SX.sym("w")
-    tpv = ca.SX.sym("tp", len(TYPE_PARAMS))
+    tpv = ca.SX.sym("tp", len(TYPE_PARAMS) + (len(fat.TYPE_PARAMS) if fatigue else 0))
     mid = ca.SX.sym("mid", len(MID))
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
-    g = dict(zip(TYPE_PARAMS, ca.vertsplit(tpv)))
+    g = dict(zip(TYPE_PARAMS + (fat.TYPE_PARAMS if fatigue else ()), ca.vertsplit(tpv)))
     m = dict(zip(MID, ca.vertsplit(mid)))
     mp, dt = _mp_from(mpv)
     mpd = dict(zip(MUSCLE_PARAMS, ca.vertsplit(mpv)))
@@ -187,15 +192,25 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     else:
         alpha_u = active_integral_smooth(u0, u1, g["U_c"], activation_width * g["U_c"])
     k_max_i, F_max_i = w * mpd["k_max"], w * mpd["F_max"]  # section 2.3: shares of the maxima
+    if fatigue:
+        f0 = ca.SX.sym("f")
+        phi1 = (lambda x: _phi_taylor(x)[0]) if exp_mode == "taylor" else (lambda x: _phi_exact(x)[0])
+        q = fat.release_drive(0.5 * (u0 + u1), g["U_r"], g["R"])   # step average (u linear)
+        f1, x_f = fat.step(f0, q, g["fat_a"], g["fat_b"], dt, phi1)
+        cap = fat.capacity(0.5 * (f0 + f1))                          # mid-step: symmetric
+        k_max_i, F_max_i = cap * k_max_i, cap * F_max_i
     r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
                                                    m["abs_eps_dot"], k_max_i, F_max_i, mp, sw)
     k1, F1, x = unit_exact_step(k, F, r_u + r_v, s_k, s_F, cc, dt, exp_mode)
     active1 = u1 >= g["U_c"]
     relaxed1 = ca.logic_and(u1 - g["U_r"] <= g["relaxed_tol"], ca.logic_not(active1))
     outs = [c1, u1, k1, F1, active1 * w, relaxed1 * w, x]
-    return ca.Function("group_step", [c, u0, k, F, w, tpv, mid, mpv], ca.cse(outs),
-                       ["c", "u", "k", "F", "w", "tp", "mid", "mp"],
-                       ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"])
+    ins, in_names, out_names = [c, u0, k, F, w, tpv, mid, mpv], ["c", "u", "k", "F", "w", "tp", "mid", "mp"], \
+        ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"]
+    if fatigue:
+        outs[-1] = ca.fmax(x, x_f)
+        ins, outs, in_names, out_names = ins + [f0], outs + [f1], in_names + ["f"], out_names + ["f1"]
+    return ca.Function("group_step", ins, ca.cse(outs), in_names, out_names)
 
 
 #: What the muscle half-step hands to the units: strain and rate at mid-step, f_l, |eps_dot|.

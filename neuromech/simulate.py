@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import calcium as cal
+from . import fatigue as fat
 from . import kernel, scheme
 from .anatomy import Muscle
 from .errors import InputError, PhysicalDomainError, at_least, at_most, finite_real
@@ -77,13 +78,15 @@ def build_groups(muscle: Muscle, spikes: SpikeTrains, lump: bool = True) -> Grou
 
 
 def _type_table(params: Parameters, dt: float) -> np.ndarray:
-    """(4, len(TYPE_PARAMS)): per-type constants of the step (filter decays, U_r, R, U_c, tol)."""
+    """(4, len(TYPE_PARAMS)): per-type constants of the step (filter decays, U_r, R, U_c, tol), and
+    with fatigue on (:func:`neuromech.fatigue.enabled`) also ``fatigue.TYPE_PARAMS``."""
     tol = params["calcium"]["relaxed_tolerance_umol_per_L"]
     rows = []
     for ct in cal.calcium_types(params):
         d = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * dt)
         rows.append(np.concatenate([d, [ct.U_r, ct.R, ct.U_c, tol]]))
-    return np.array(rows)
+    table = np.array(rows)
+    return np.hstack([table, fat.type_constants(params)]) if fat.enabled(params) else table
 
 
 class _Events:
@@ -223,7 +226,10 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     ``dt_s``: integration step (default ``params["simulation"]["dt_s"]``, 0.1 ms);
     ``output_dt_s``: spacing of the returned samples (a multiple of dt; None = every step).
     ``per_unit=True`` also returns per-unit force and stiffness, shape (N, T), at the samples.
-    Returns a :class:`Result` with the columns of :data:`neuromech.result.HILL_COLUMNS`.
+    Returns a :class:`Result` with the columns of :data:`neuromech.result.HILL_COLUMNS`. With
+    ``params`` ``fatigue.enabled`` (:mod:`neuromech.fatigue`) every unit also carries its fatigue:
+    the result adds ``fatigue_S`` .. ``fatigue_FF`` (the type's mean over its units, 0 = fresh) and,
+    with ``per_unit``, ``per_unit["fatigue"]`` (N, T).
     """
     t_wall = time.perf_counter()
     for name, flag in (("lump", lump), ("per_unit", per_unit)):
@@ -253,23 +259,27 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     W[slot] = groups.weight
     mp = muscle_parameter_vector(params, dt)
     mp[-2:] = [muscle.F_max_N, muscle.k_max_N_per_m]  # the anatomy's maxima (a table may differ)
-    X0 = np.zeros((len(kernel.STATE_ROWS), n_cap))
+    fatigue = fat.enabled(params)
+    rows = kernel.STATE_ROWS_FATIGUE if fatigue else kernel.STATE_ROWS
+    X0 = np.zeros((len(rows), n_cap))
     slot_type = np.searchsorted(ts, np.arange(n_cap), side="right") - 1
-    X0[kernel.STATE_ROWS.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
+    X0[rows.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
+    if fatigue:   # f = 0 (fresh); n = members, for the per-type mean of f
+        X0[rows.index("n"), slot] = [m.size for m in groups.members]
     ts = ts.astype(float)
     for exp_mode in ("taylor", "exact"):
-        shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode)
+        shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode, fatigue)
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
-        records, unit_F, unit_k, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,
-                                                    events, slot if per_unit else None)
+        records, unit, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,
+                                          events, slot if per_unit else None)
         if xmax <= scheme.TAYLOR_X_MAX or exp_mode == "exact":
             break  # else the polynomial phi_1 left its range: redo with libm's exp
     rec = np.concatenate(records)[: n_steps // rec_every]
     wall = time.perf_counter() - t_wall
-    res = _result_from_records(rec, groups, muscle, params, dt * rec_every)
+    res = _result_from_records(rec, shape.record, groups, muscle, params, dt * rec_every)
     if per_unit:
-        res.per_unit = _per_unit(np.array(unit_F).T, np.array(unit_k).T, groups, muscle)
+        res.per_unit = _per_unit({k: np.array(v).T for k, v in unit.items()}, groups, muscle)
     check_physical(res)
     res.info.update(scheme="strang-split exponential (neuromech.scheme), fixed step", dt_s=dt,
                     output_dt_s=dt * rec_every, n_groups=groups.n, lumped=lump,
@@ -317,20 +327,23 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
     """Call the chunk Function once per chunk of ``shape.m_steps`` steps.
 
     Zero-copy calls (CasADi's buffer API on numpy arrays; the state is updated in place). Returns
-    the recorded rows of every chunk, the unit forces and stiffnesses after each chunk when
-    ``slot`` is given, and the largest r*dt met (stops early once it leaves the Taylor range).
+    the recorded rows of every chunk, the unit states after each chunk when ``slot`` is given
+    (``{"F": [...], "k": [...]}``, and ``"f"`` with fatigue), and the largest r*dt met (stops early
+    once it leaves the Taylor range).
     """
     X = X0.ravel().copy()
     ev = np.zeros((8, shape.e_cap))
     n_ev = np.zeros(1)
-    rec_buf, xmax_buf = np.zeros(len(kernel.RECORD) * shape.n_rec), np.zeros(1)
+    NR = len(shape.record)
+    rec_buf, xmax_buf = np.zeros(NR * shape.n_rec), np.zeros(1)
     buf, f_eval = f.buffer()
     for i, a in enumerate([mus, X, W, np.ascontiguousarray(TP.ravel()), mp, ev.reshape(-1), n_ev, ts]):
         buf.set_arg(i, memoryview(a))
     for i, a in enumerate((mus, X, rec_buf, xmax_buf)):
         buf.set_res(i, memoryview(a))
-    records, unit_F, unit_k, xmax = [], [], [], 0.0
-    Xs = X.reshape(len(kernel.STATE_ROWS), -1)
+    records, xmax = [], 0.0
+    unit = {r: [] for r in ("F", "k", "f")[:3 if shape.fatigue else 2]}
+    Xs = X.reshape(len(shape.state_rows), -1)
     for c in range(events.bounds.size - 1):
         ev_n, ev_g, ev_w = events.chunk(c)
         k = ev_n.size
@@ -339,22 +352,22 @@ def _run_chunks(f, shape: kernel.KernelShape, X0: np.ndarray, mus: np.ndarray, W
         ev[2:, :k] = ev_w.T
         n_ev[0] = k
         f_eval()
-        records.append(rec_buf.reshape(-1, len(kernel.RECORD)).copy())
+        records.append(rec_buf.reshape(-1, NR).copy())
         xmax = max(xmax, float(xmax_buf[0]))
         if slot is not None:
-            unit_k.append(Xs[kernel.STATE_ROWS.index("k"), slot])
-            unit_F.append(Xs[kernel.STATE_ROWS.index("F"), slot])
+            for r, v in unit.items():
+                v.append(Xs[shape.state_rows.index(r), slot])
         if shape.exp_mode == "taylor" and xmax > scheme.TAYLOR_X_MAX:
             break
-    return records, unit_F, unit_k, xmax
+    return records, unit, xmax
 
 
-def _result_from_records(rec: np.ndarray, groups: Groups, muscle: Muscle, params: Parameters,
-                         out_dt: float) -> Result:
+def _result_from_records(rec: np.ndarray, record: tuple[str, ...], groups: Groups, muscle: Muscle,
+                         params: Parameters, out_dt: float) -> Result:
     T = rec.shape[0]
     eps0 = rest_state(params)[0]
     time_s = np.arange(T + 1) * out_dt
-    col = {name: np.concatenate([[0.0], rec[:, j]]) for j, name in enumerate(kernel.RECORD)}
+    col = {name: np.concatenate([[0.0], rec[:, j]]) for j, name in enumerate(record)}
     col["eps"][0] = eps0
     active = col["active"]
     relaxed = col["relaxed"] + groups.silent_share
@@ -370,17 +383,27 @@ def _result_from_records(rec: np.ndarray, groups: Groups, muscle: Muscle, params
         "relaxing_fraction": np.clip(1.0 - active - relaxed, 0.0, 1.0),
         "relaxed_fraction": relaxed,
     }
+    if "fn_S" in col:   # the type's mean fatigue over all its units (silent ones are fresh, f = 0)
+        n_type = np.bincount(muscle.type_index, minlength=4)
+        for ti, t in enumerate(TYPES):
+            series[f"fatigue_{t}"] = col[f"fn_{t}"] / max(int(n_type[ti]), 1)
     return Result("hill", series)
 
 
-def _per_unit(Fg: np.ndarray, kg: np.ndarray, groups: Groups, muscle: Muscle) -> dict[str, np.ndarray]:
-    """Per-unit (N, T) force and stiffness; a lumped group's is split by fibre share (linearity)."""
-    T = Fg.shape[1] + 1
-    F = np.zeros((muscle.n_units, T))
-    k = np.zeros((muscle.n_units, T))
+def _per_unit(unit: dict[str, np.ndarray], groups: Groups, muscle: Muscle) -> dict[str, np.ndarray]:
+    """Per-unit (N, T) force and stiffness (and fatigue, when ``unit`` has "f"), from the groups'
+    states (G, T - 1) after each sample: a lumped group's force and stiffness are split by fibre
+    share (linearity); its members share its fatigue (one train, one type)."""
+    T = unit["F"].shape[1] + 1
+    out = {name: np.zeros((muscle.n_units, T)) for r, name in _PER_UNIT.items() if r in unit}
     share = muscle.share
     for gi, mem in enumerate(groups.members):
         frac = share[mem] / groups.weight[gi]
-        F[mem, 1:] = frac[:, None] * Fg[gi][None, :]
-        k[mem, 1:] = frac[:, None] * kg[gi][None, :]
-    return {"force_N": F, "stiffness_N_per_m": k}
+        for r, name in _PER_UNIT.items():
+            if r in unit:
+                out[name][mem, 1:] = (frac[:, None] if r != "f" else 1.0) * unit[r][gi][None, :]
+    return out
+
+
+#: Per-unit outputs: kernel state row -> name in ``Result.per_unit``.
+_PER_UNIT = {"F": "force_N", "k": "stiffness_N_per_m", "f": "fatigue"}

@@ -225,6 +225,9 @@ def simulate_twitch(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     ``force_S_N`` ... ``force_FF_N``), each shape (T,), forces in N.
     """
     wall = time.perf_counter()
+    if params.get("fatigue", {}).get("enabled", False):   # eq 27-28 carry no state to fatigue
+        raise InputError("fatigue.enabled", "true: the twitch model (eq 27-28) has no fatigue",
+                         "false, or the hill model (simulation.model = \"hill\")")
     duration = _check_positive("duration_s", duration_s)
     dt = _check_positive("dt_s", dt_s)
     try:

@@ -1,0 +1,104 @@
+"""Muscle fatigue and recovery per motor unit (issue 14; not in the paper, which names it future work).
+
+The one home of the fatigue equations. Each unit i carries a fatigue state ``f_i`` in [0, 1): the
+fraction of its force capacity lost (0 = fresh). It is driven by the unit's own calcium release,
+that is by its discharges, and recovers at rest:
+
+    df_i/dt = a_T q_i(t) (1 - f_i) - f_i / tau_rec,T,                          (F1)
+    q_i(t)  = (u_i(t) - U_r,T) / R_T = sum_k h(t - t_k - tau_D)    (eq 5's release, dimensionless)
+    a_T     = kappa_T / I_T,     I_T = int_0^inf h(s) ds,                       (F2)
+
+so that one discharge of a fresh unit removes a fraction kappa_T of what is left (the integral of q
+over one release is I_T), and the capacity comes back with the time constant tau_rec,T. What it
+reduces: the unit's force and stiffness capacities of eq 23 (its shares of F_max and k_max),
+
+    F_max,i -> (1 - f_i) F_max,i,      k_max,i -> (1 - f_i) k_max,i.           (F3)
+
+Why this model (docs/model.md, "Fatigue"): it is Ding et al. 2003's fatigue extension (force scale
+A decreasing with activation, recovering with tau_fat = 127 s) and Xia & Frey-Law 2008's fatigue
+compartment (fatigued fraction growing with activity, recovering at a rate R), applied per unit and
+driven by the unit's calcium instead of a muscle-level activation: with calcium in the chain the
+fatigue of a unit grows with its discharges, which is what makes 50 Hz stimulation fatigue more
+than 20 Hz (Ding 2003, Binder-Macleod) and evoked (large units first, synchronously) more than
+voluntary recruitment, without a separate frequency term. The per-type rates kappa_T span a
+167-fold range S -> FF, as Potvin & Fuglevand 2017's 180-fold range of fatigue rates across the
+pool; their values put each type in its own Burke et al. 1973 class (fatigue index after the 2 min
+test: S ~0.97, FR ~0.9, FI ~0.5, FF ~0.1; the classes are defined by that test). Left out: the
+slowing of relaxation (Ding 2003's tau_1 increase): the calcium decay constants are per type in the
+kernel; a per-unit decay would cost the lumping of units that share a train.
+
+The step (``step``): with q frozen at its step average, (F1) is linear in f and advanced by its
+exact solution, f1 = f0 + (a q - (a q + b) f0) dt phi_1(x), x = (a q + b) dt, phi_1 the scheme's
+(1 - e^-x)/x. Everything here works on numbers and on CasADi symbols.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import calcium as cal
+from .parameters import TYPES, Parameters
+
+#: Per-type fatigue constants handed to the step (appended to scheme.TYPE_PARAMS when fatigue is on).
+TYPE_PARAMS = ("fat_a", "fat_b")
+
+
+@dataclass(frozen=True)
+class FatigueType:
+    """Fatigue parameters of one MU type. ``fatigue_per_discharge``: kappa (fraction of the
+    remaining capacity one discharge removes); ``recovery_time_constant_s``: tau_rec (s)."""
+
+    fatigue_per_discharge: float
+    recovery_time_constant_s: float
+
+    @classmethod
+    def from_parameters(cls, params: Parameters, type_name: str) -> "FatigueType":
+        f = params["fatigue"][type_name]
+        return cls(f["fatigue_per_discharge"], f["recovery_time_constant_s"])
+
+
+def enabled(params: Parameters) -> bool:
+    """Whether the parameter set switches fatigue on (``fatigue.enabled``; absent = off)."""
+    return bool(params.get("fatigue", {}).get("enabled", False))
+
+
+def fatigue_types(params: Parameters) -> list[FatigueType]:
+    return [FatigueType.from_parameters(params, t) for t in TYPES]
+
+
+def release_integral(tau_1_s: float, tau_2_s: float) -> float:
+    """I = int_0^inf h(s) ds (s) of eq 5's release kernel, in closed form from its six
+    exponentials (:mod:`neuromech.calcium`): sum_j C(5, j) (-1)^j / lambda_j."""
+    return float(np.sum(cal.BINOMIAL / cal.filter_rates(tau_1_s, tau_2_s)))
+
+
+def type_constants(params: Parameters) -> np.ndarray:
+    """(4, 2): per type, a = kappa / I (1/s per unit of q, F2) and b = 1 / tau_rec (1/s)."""
+    rows = []
+    for ct, ft in zip(cal.calcium_types(params), fatigue_types(params)):
+        rows.append([ft.fatigue_per_discharge / release_integral(ct.tau_1_s, ct.tau_2_s),
+                     1.0 / ft.recovery_time_constant_s])
+    return np.array(rows)
+
+
+def release_drive(u, U_r, R):
+    """q = (u - U_r) / R (F1): the release term of eq 5, sum_k h(t - t_k - tau_D); numpy or CasADi."""
+    return (u - U_r) / R
+
+
+def step(f0, q, a, b, dt, phi_1):
+    """f after a step ``dt`` of (F1) with q frozen at ``q`` (its step average): the exact solution.
+    ``phi_1``: x -> (1 - e^-x) / x (the scheme's, Taylor or exact). Returns (f1, x = (a q + b) dt)."""
+    x = (a * q + b) * dt
+    return f0 + (a * q - (a * q + b) * f0) * dt * phi_1(x), x
+
+
+def capacity(f):
+    """(1 - f): the factor on a unit's F_max,i and k_max,i (F3)."""
+    return 1.0 - f
+
+
+def rhs(f, q, a, b):
+    """df/dt of (F1), 1/s (the reference for the step's tests)."""
+    return a * q * (1.0 - f) - b * f
