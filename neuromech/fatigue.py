@@ -28,8 +28,11 @@ slowing of relaxation (Ding 2003's tau_1 increase): the calcium decay constants 
 kernel; a per-unit decay would cost the lumping of units that share a train.
 
 The step (``step``): with q frozen at its step average, (F1) is linear in f and advanced by its
-exact solution, f1 = f0 + (a q - (a q + b) f0) dt phi_1(x), x = (a q + b) dt, phi_1 the scheme's
-(1 - e^-x)/x. Everything here works on numbers and on CasADi symbols.
+exact solution, f1 = f0 + (a q - (a q + b) f0) dt phi_1(x), x = (a q + b) dt, phi_1 = (1 - e^-x)/x
+(the scheme's cubic, ``scheme.FATIGUE_X_MAX``, or the exact form). The scheme passes q R = u - U_r
+with a / R: the same product a q, with a / R constant over a type's units (the compiled loop
+computes it once, not a division per unit and step). Everything here works on numbers and on
+CasADi symbols.
 """
 from __future__ import annotations
 
@@ -40,7 +43,8 @@ import numpy as np
 from . import calcium as cal
 from .parameters import TYPES, Parameters
 
-#: Per-type fatigue constants handed to the step (appended to scheme.TYPE_PARAMS when fatigue is on).
+#: Per-type fatigue constants handed to the step (appended to scheme.TYPE_PARAMS when fatigue is on):
+#: a and b of :func:`type_constants`.
 TYPE_PARAMS = ("fat_a", "fat_b")
 
 
@@ -74,7 +78,8 @@ def release_integral(tau_1_s: float, tau_2_s: float) -> float:
 
 
 def type_constants(params: Parameters) -> np.ndarray:
-    """(4, 2): per type, a = kappa / I (1/s per unit of q, F2) and b = 1 / tau_rec (1/s)."""
+    """(4, 2): per type, a = kappa / I (1/s per unit of q, F2) and b = 1 / tau_rec (1/s): the
+    ``fatigue.TYPE_PARAMS`` entries of the step's type table (``scheme.group_step_function``)."""
     rows = []
     for ct, ft in zip(cal.calcium_types(params), fatigue_types(params)):
         rows.append([ft.fatigue_per_discharge / release_integral(ct.tau_1_s, ct.tau_2_s),

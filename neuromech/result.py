@@ -20,8 +20,8 @@ HILL_COLUMNS = ("time_s", "force_N", "tendon_force_N", "stiffness_N_per_m", "str
                 "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N",
                 "active_fraction", "relaxing_fraction", "relaxed_fraction")
 TWITCH_COLUMNS = ("time_s", "force_N", "force_S_N", "force_FR_N", "force_FI_N", "force_FF_N")
-#: Added to the hill columns when fatigue is on (neuromech.fatigue): the type's mean fatigue over
-#: its units, a fraction of the force capacity lost (0 = fresh).
+#: Added to the hill columns when fatigue is on (neuromech.fatigue): the fraction of the type's force
+#: capacity lost, its units' fatigue f_i weighted by their fibre shares (0 = fresh).
 FATIGUE_COLUMNS = tuple(f"fatigue_{t}" for t in TYPES)
 
 

@@ -89,6 +89,17 @@ def _phi_taylor(x):
     return phi1, psi
 
 
+#: Largest x = (a q + b) dt of the fatigue step (neuromech.fatigue) for its cubic phi_1 (truncation
+#: x^4/120 < 1e-14); the presets give x <= ~1e-4 at 100 Hz (FF: a = 0.82 /s, q <= ~1, dt = 0.1 ms).
+FATIGUE_X_MAX = 1e-3
+
+
+def _phi1_fatigue(x):
+    """phi_1(x) = (1 - e^-x)/x to x^3 (relative truncation < x^4/120): the fatigue step's x is far
+    smaller than eq 23's, so the cubic is enough (4 operations in the unit loop, not 12)."""
+    return _horner(x, [1.0, -0.5, 1.0 / 6.0, -1.0 / 24.0])
+
+
 def _phi_exact(x):
     """(phi_1, psi) of :func:`_phi_taylor` for any x >= 0 (series below 1e-3, where the closed
     forms cancel)."""
@@ -194,11 +205,12 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     k_max_i, F_max_i = w * mpd["k_max"], w * mpd["F_max"]  # section 2.3: shares of the maxima
     if fatigue:
         f0 = ca.SX.sym("f")
-        phi1 = (lambda x: _phi_taylor(x)[0]) if exp_mode == "taylor" else (lambda x: _phi_exact(x)[0])
-        q = fat.release_drive(0.5 * (u0 + u1), g["U_r"], g["R"])   # step average (u linear)
-        f1, x_f = fat.step(f0, q, g["fat_a"], g["fat_b"], dt, phi1)
-        cap = fat.capacity(0.5 * (f0 + f1))                          # mid-step: symmetric
-        k_max_i, F_max_i = cap * k_max_i, cap * F_max_i
+        phi1 = _phi1_fatigue if exp_mode == "taylor" else (lambda x: _phi_exact(x)[0])
+        # a q = (a / R) (u - U_r), u averaged over the step (linear): a / R is the same for every
+        # unit of a type, so the compiled loop hoists it (no division per unit and step)
+        f1, x_f = fat.step(f0, 0.5 * (u0 + u1) - g["U_r"], g["fat_a"] / g["R"], g["fat_b"], dt, phi1)
+        w_cap = w * fat.capacity(0.5 * (f0 + f1))                    # mid-step: symmetric
+        k_max_i, F_max_i = w_cap * mpd["k_max"], w_cap * mpd["F_max"]
     r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
                                                    m["abs_eps_dot"], k_max_i, F_max_i, mp, sw)
     k1, F1, x = unit_exact_step(k, F, r_u + r_v, s_k, s_F, cc, dt, exp_mode)
@@ -207,8 +219,8 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     outs = [c1, u1, k1, F1, active1 * w, relaxed1 * w, x]
     ins, in_names, out_names = [c, u0, k, F, w, tpv, mid, mpv], ["c", "u", "k", "F", "w", "tp", "mid", "mp"], \
         ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"]
-    if fatigue:
-        outs[-1] = ca.fmax(x, x_f)
+    if fatigue:   # one range check for both polynomials: x_f <= FATIGUE_X_MAX <=> the scaled x_f <= TAYLOR_X_MAX
+        outs[-1] = ca.fmax(x, x_f * (TAYLOR_X_MAX / FATIGUE_X_MAX))
         ins, outs, in_names, out_names = ins + [f0], outs + [f1], in_names + ["f"], out_names + ["f1"]
     return ca.Function("group_step", ins, ca.cse(outs), in_names, out_names)
 

@@ -228,7 +228,8 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     ``per_unit=True`` also returns per-unit force and stiffness, shape (N, T), at the samples.
     Returns a :class:`Result` with the columns of :data:`neuromech.result.HILL_COLUMNS`. With
     ``params`` ``fatigue.enabled`` (:mod:`neuromech.fatigue`) every unit also carries its fatigue:
-    the result adds ``fatigue_S`` .. ``fatigue_FF`` (the type's mean over its units, 0 = fresh) and,
+    the result adds ``fatigue_S`` .. ``fatigue_FF`` (the fraction of the type's force capacity lost:
+    its units' f weighted by fibre share, 0 = fresh) and,
     with ``per_unit``, ``per_unit["fatigue"]`` (N, T).
     """
     t_wall = time.perf_counter()
@@ -264,8 +265,6 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     X0 = np.zeros((len(rows), n_cap))
     slot_type = np.searchsorted(ts, np.arange(n_cap), side="right") - 1
     X0[rows.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
-    if fatigue:   # f = 0 (fresh); n = members, for the per-type mean of f
-        X0[rows.index("n"), slot] = [m.size for m in groups.members]
     ts = ts.astype(float)
     for exp_mode in ("taylor", "exact"):
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode, fatigue)
@@ -383,10 +382,10 @@ def _result_from_records(rec: np.ndarray, record: tuple[str, ...], groups: Group
         "relaxing_fraction": np.clip(1.0 - active - relaxed, 0.0, 1.0),
         "relaxed_fraction": relaxed,
     }
-    if "fn_S" in col:   # the type's mean fatigue over all its units (silent ones are fresh, f = 0)
-        n_type = np.bincount(muscle.type_index, minlength=4)
+    if "fw_S" in col:   # the type's capacity lost: f weighted by fibre share over all its units (silent: 0)
+        share_type = np.bincount(muscle.type_index, weights=muscle.share, minlength=4)
         for ti, t in enumerate(TYPES):
-            series[f"fatigue_{t}"] = col[f"fn_{t}"] / max(int(n_type[ti]), 1)
+            series[f"fatigue_{t}"] = col[f"fw_{t}"] / share_type[ti] if share_type[ti] > 0 else 0.0 * col[f"fw_{t}"]
     return Result("hill", series)
 
 

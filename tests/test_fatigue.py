@@ -108,7 +108,7 @@ def test_kernel_fatigue_matches_a_direct_reference_per_unit():
         np.testing.assert_allclose(got, f_ref_at, rtol=2e-3, atol=2e-3 * f_ref_at.max())
 
 
-def test_type_column_is_the_mean_of_the_units_and_lumping_changes_nothing():
+def test_type_column_is_the_share_weighted_mean_of_the_units_and_lumping_changes_nothing():
     p = _on()
     m = nm.Muscle.from_parameters(p)
     sp = _burst_trains(p, 3, intensity=2.0).spike_trains(m, p)   # not every unit recruited
@@ -116,7 +116,8 @@ def test_type_column_is_the_mean_of_the_units_and_lumping_changes_nothing():
     r_unl = nm.simulate(m, sp, p, 3.0, lump=False)
     for ti, t in enumerate(TYPES):
         units = m.type_index == ti
-        np.testing.assert_allclose(r[f"fatigue_{t}"], r.per_unit["fatigue"][units].mean(axis=0), rtol=1e-12,
+        w = m.share[units] / m.share[units].sum()
+        np.testing.assert_allclose(r[f"fatigue_{t}"], w @ r.per_unit["fatigue"][units], rtol=1e-12,
                                    atol=1e-15)
         np.testing.assert_allclose(r_unl[f"fatigue_{t}"], r[f"fatigue_{t}"], rtol=1e-9, atol=1e-12)
     # units the stimulation does not reach stay fresh
