@@ -32,7 +32,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from neuromech.anatomy import Muscle
 from neuromech.errors import InputError
-from neuromech.loaders import load_decomposed_mat, normalise_force, read_force_csv
+from neuromech.loaders import normalise_force, read_force_csv
 from neuromech.parameters import Parameters
 
 UNITS = ("N", "mvc_percent", "arbitrary")
@@ -208,8 +208,10 @@ def load_force(path: str | os.PathLike, unit: str | None = None, column: str | N
     if unit is not None and unit not in UNITS:
         raise InputError("unit", f"unknown unit {unit!r}", ", ".join(UNITS))
     suffix = p.suffix.lower()
-    if suffix == ".mat":
-        rec = load_decomposed_mat(p)
+    if suffix in (".mat", ".json"):   # a decomposed recording: DEMUSE-style .mat or openhdemg emgfile
+        from neuromech.emgfile import load_recording
+
+        rec = load_recording(p)
         t = rec.time_s
         return ForceRecording(t, rec.force, unit or "arbitrary", str(p), spikes=rec.spikes)
     if suffix == ".csv":
@@ -218,7 +220,7 @@ def load_force(path: str | os.PathLike, unit: str | None = None, column: str | N
             return ForceRecording(t, f, unit or _unit_from_column(col), str(p))
         except InputError as e:
             raise InputError(str(p), str(e)) from None
-    raise InputError(str(p), f"unknown file type {suffix or '(none)'!r}", ".csv or .mat")
+    raise InputError(str(p), f"unknown file type {suffix or '(none)'!r}", ".csv, .mat or .json (openhdemg emgfile)")
 
 
 def check_types(force, params, muscle=None) -> None:

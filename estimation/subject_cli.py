@@ -30,9 +30,9 @@ from .cli import PROG, _check_out, _created, _distinct, _load_muscle, _parse_win
 
 def _recording(path: str, need_force: bool = False):
     """The recording; its ``ref_signal`` only where the command reads it (``need_force``)."""
-    from neuromech.loaders import load_decomposed_mat
+    from neuromech.emgfile import load_recording   # .mat (DEMUSE-style) or .json (openhdemg emgfile)
 
-    return load_decomposed_mat(path, require_force=need_force)
+    return load_recording(path, require_force=need_force)
 
 
 def _trains(rec, t1_s: float | None = None) -> list[np.ndarray]:

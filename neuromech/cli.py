@@ -251,9 +251,12 @@ def _cmd_simulate(args) -> int:
         check_plot_format(plot)
     if args.model is not None and args.model not in MODELS:
         raise InputError("--model", f"unknown model {args.model!r}", ", ".join(MODELS))
+    emg = None
+    if args.emgfile is not None:
+        emg = check_output(args.emgfile, "--emgfile")
 
     # never overwrite an input: the config, its input files and parameter file (before any work)
-    check_distinct_outputs({"-o": out, "--plot": plot},
+    check_distinct_outputs({"-o": out, "--plot": plot, "--emgfile": emg},
                            {"CONFIG": args.config, **config_input_files(args.config, args.set or ())})
     t0 = time.perf_counter()
     cfg = load_config(args.config, args.set or ())
@@ -268,6 +271,11 @@ def _cmd_simulate(args) -> int:
             if not existed:
                 created.append(plot)
         result.to_csv(out)  # atomic: a temporary file renamed over the target
+        if emg is not None:
+            existed = emg.exists()
+            _save_run_emgfile(emg, cfg, result)
+            if not existed:
+                created.append(emg)
     except BrokenPipeError:
         raise   # -o /dev/stdout | head: the reader left (main() exits quietly)
     except OSError as e:
@@ -282,8 +290,27 @@ def _cmd_simulate(args) -> int:
     print(f"{PROG}: {result.model} model, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
           f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
           f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
-          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + new_folders_note(), file=sys.stderr)
+          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + (f", {emg}" if emg else "")
+          + new_folders_note(), file=sys.stderr)
     return 0
+
+
+#: Sampling frequency of an emgfile written from a run without a recording (HD-sEMG's usual), Hz.
+EMGFILE_FSAMP_HZ = 2048.0
+
+
+def _save_run_emgfile(path: Path, cfg, result) -> None:
+    """The run's trains and force (N, resampled on the emgfile's grid) as an openhdemg emgfile."""
+    import numpy as np
+
+    from .emgfile import save_emgfile
+
+    _, spikes = cfg.build()
+    fs = cfg.recording.fsamp_Hz if cfg.recording is not None else EMGFILE_FSAMP_HZ
+    duration = float(cfg.simulation.duration_s)
+    n = int(round(duration * fs))
+    force = np.interp(np.arange(n) / fs, result.time_s, result.force_N)
+    save_emgfile(path, spikes, fs, duration, force=force, source_name=f"neuromech {cfg.params.name}")
 
 
 def _cmd_presets(args) -> int:
@@ -371,6 +398,9 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                    help="override a config key (input.*, simulation.*, preset, preset_file) or a "
                         "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
+    s.add_argument("--emgfile", metavar="TRAINS.json",
+                   help="also save the run's spike trains (decomposed, reconstructed or simulated) and its force "
+                        "as an openhdemg emgfile (neuromech.emgfile), at the recording's fsamp, else 2048 Hz")
     s.set_defaults(func=_cmd_simulate)
 
     r = sub.add_parser("presets", help="list presets and parameter keys",

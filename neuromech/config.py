@@ -32,7 +32,9 @@ Input kinds (times in s, intensities in mA, pulse widths in us, drives in % MVC)
 * ``voluntary``: ``drive = {shape = "ramp_plateau_ramp", level_percent, ramp_up_s, plateau_s,
   ramp_down_s, onset_s, rest_after_s}`` or ``drive = {shape = "points", time_s = [...],
   percent = [...]}`` or ``drive_csv = "file.csv"`` (header ``time_s,percent``); ``seed`` (int).
-* ``spike_trains``: ``path = "file.csv" | "file.mat"``, ``format = "auto" | "csv" | "mat"``,
+* ``spike_trains``: ``path = "file.csv" | "file.mat" | "file.json"``, ``format = "auto" | "csv" | "mat" |
+  "emgfile" | "openhdemg-otb" | "openhdemg-demuse"`` (a .json is an openhdemg emgfile; the last two
+  read through openhdemg, the ``neuromech[openhdemg]`` extra: :mod:`neuromech.emgfile`),
   ``unit_order = "first_discharge" | "file"`` (.mat only, default ``first_discharge``, see
   :func:`loaders.load_decomposed_mat`; a CSV names its pool units itself, so the key is refused there),
   ``pool = "decomposed" | "reconstructed"`` (.mat only): only the decomposed units fire (pool units
@@ -94,7 +96,9 @@ DRIVE_SHAPES = {
                           "rest_after_s"),
     "points": ("time_s", "percent"),
 }
-SPIKE_FORMATS = ("auto", "csv", "mat")
+#: ``input.format`` of spike trains: a spike CSV, or a decomposed recording (neuromech.emgfile:
+#: the DEMUSE-style .mat, an openhdemg .json emgfile, or a file openhdemg's readers take).
+SPIKE_FORMATS = ("auto", "csv", "mat", "emgfile", "openhdemg-otb", "openhdemg-demuse")
 UNIT_ORDERS = ("first_discharge", "file")
 #: Default duration of a spike-CSV run past its last spike, s (a .mat recording gives its own length).
 SPIKE_CSV_TAIL_S = 1.0
@@ -301,18 +305,20 @@ def _check_input(raw: Mapping, base_dir: Path, params: Parameters) -> dict:
         fmt = _choice("input.format", inp.get("format", "auto"), SPIKE_FORMATS)
         if fmt == "auto":
             suffix = path.suffix.lower()
-            if suffix not in (".csv", ".mat"):
+            if suffix not in (".csv", ".mat", ".json"):
                 raise InputError("input.format", f"cannot tell the format of {path.name!r} from its suffix",
-                                 "a .csv or .mat file, or format = csv | mat")
-            fmt = suffix[1:]
-        _existing_file("input.path", path, "an existing .csv or .mat file (set it with --set input.path=FILE)")
+                                 "a .csv, .mat or .json (openhdemg) file, or format = " + " | ".join(SPIKE_FORMATS[1:]))
+            fmt = {".csv": "csv", ".mat": "mat", ".json": "emgfile"}[suffix]
+        _existing_file("input.path", path, "an existing .csv, .mat or .json file (set it with --set input.path=FILE)")
         out.update(path=path, format=fmt, unit_order=_choice("input.unit_order",
                                                               inp.get("unit_order", "first_discharge"), UNIT_ORDERS))
-        if "unit_order" in inp and fmt != "mat":
-            raise InputError("input.unit_order", "only applies to .mat recordings", "leave it out for CSV")
+        if "unit_order" in inp and fmt == "csv":
+            raise InputError("input.unit_order", "only applies to decomposed recordings (.mat, .json)",
+                             "leave it out for CSV")
         out["pool"] = _choice("input.pool", inp.get("pool", "decomposed"), POOLS)
-        if out["pool"] == "reconstructed" and fmt != "mat":
-            raise InputError("input.pool", "'reconstructed' needs a decomposed .mat recording", "decomposed for CSV")
+        if out["pool"] == "reconstructed" and fmt == "csv":
+            raise InputError("input.pool", "'reconstructed' needs a decomposed recording (.mat, .json)",
+                             "decomposed for CSV")
         if out["pool"] == "reconstructed" and "unit_order" in inp:
             raise InputError("input.unit_order", "not used with pool = 'reconstructed' (units are placed "
                              "by their threshold)", "leave it out")
@@ -497,7 +503,8 @@ class SimulationConfig:
         return self._built
 
     def _load_spikes(self, muscle: Muscle) -> SpikeTrains:
-        from .loaders import load_decomposed_mat, load_spike_csv
+        from .emgfile import load_recording
+        from .loaders import load_spike_csv
 
         path, n = self.input["path"], muscle.n_units
         try:
@@ -507,7 +514,7 @@ class SimulationConfig:
                     raise InputError(path, "no spike rows", ">= 1 spike (unit,time_s rows)")
                 return sp
             order = None if self.input["unit_order"] == "file" else "first_discharge"
-            rec = load_decomposed_mat(path, unit_order=order)  # pool = the file's units, placed below
+            rec = load_recording(path, unit_order=order, fmt=self.input["format"])  # the file's units, placed below
         except InputError as e:
             raise InputError("input.path", str(e)) from None
         m = rec.spikes.n_units

@@ -27,7 +27,7 @@ from .errors import InputError
 from .spikes import SpikeTrains
 
 __all__ = ["DecomposedRecording", "load_spike_csv", "load_decomposed_mat", "load_force_csv", "read_force_csv",
-           "normalise_force"]
+           "normalise_force", "recording_from_pulses"]
 
 
 # -- CSV helpers ----------------------------------------------------------------------------
@@ -261,7 +261,15 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
         raise InputError(p, f"ref_signal has shape {force.shape}", "one force channel")
     force = force.ravel()
 
-    pulses = _pulse_entries(p, data["MUPulses"])
+    return recording_from_pulses(p, _pulse_entries(p, data["MUPulses"]), fs, force, n_units, unit_order)
+
+
+def recording_from_pulses(p: str, pulses: list[np.ndarray], fs: float, force: np.ndarray,
+                          n_units: int | None = None, unit_order: str | Sequence[int] | None = None
+                          ) -> DecomposedRecording:
+    """A :class:`DecomposedRecording` from every unit's discharge sample indices counted from 1
+    (sorted float arrays), the sampling frequency (Hz) and the force samples: the part every
+    recording format shares (placement of the units: :func:`load_decomposed_mat`)."""
     m = len(pulses)
     n = m if n_units is None else _check_n_units(n_units)
     if n < m:

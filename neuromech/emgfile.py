@@ -1,0 +1,233 @@
+"""openhdemg interoperability (issue 16): read and write openhdemg "emgfiles", read through its readers.
+
+openhdemg (the HD-EMG community's library, https://github.com/GiacomoValliPhD/openhdemg) keeps a
+decomposed recording as a dict, the *emgfile*, and saves it as gzip-compressed JSON
+(``save_json_emgfile``): a JSON object whose values are themselves JSON texts, pandas DataFrames
+in ``orient="split"`` form (``{"columns", "index", "data"}``). The keys we use:
+
+* ``FSAMP``: sampling frequency, Hz;
+* ``MUPULSES``: one list per unit of discharge sample indices counted from **0**
+  (openhdemg subtracts 1 from DEMUSE's MATLAB indices), so a discharge at index k is at k / FSAMP s;
+* ``REF_SIGNAL``: the reference (force) signal, first column, one sample per EMG sample;
+* ``EMG_LENGTH``: samples in the recording.
+
+Reading the JSON needs nothing but the standard library and numpy (:func:`read_emgfile`): the
+.json works wherever a decomposed .mat does (``input.path``, ``estimate-drive``, the real-data
+commands). The extra ``neuromech[openhdemg]`` installs openhdemg itself, for its readers of
+OTB+ and DEMUSE files (:func:`load_recording` with ``fmt="openhdemg-otb"`` / ``"openhdemg-demuse"``)
+and to use its plots and analyses on what :func:`save_emgfile` writes. Other formats openhdemg
+reads (Delsys, custom CSV) go through its own ``save_json_emgfile`` and then :func:`read_emgfile`.
+Our reader of the reduced DEMUSE-style .mat stays (:func:`neuromech.loaders.load_decomposed_mat`):
+openhdemg's DEMUSE reader needs fields those files lack (``IED``).
+
+:func:`save_emgfile` writes our trains (decomposed, reconstructed or simulated) as an emgfile that
+openhdemg's ``emg_from_json`` loads. There is no EMG signal: ``RAW_SIGNAL``, ``IPTS`` and
+``ACCURACY`` are empty tables, ``IED`` is 0 (unknown); ``BINARY_MUS_FIRING`` is filled from the
+trains, as openhdemg's discharge-rate tools read it.
+"""
+from __future__ import annotations
+
+import gzip
+import json
+import math
+import os
+from typing import Sequence
+
+import numpy as np
+
+from .errors import InputError
+from .loaders import DecomposedRecording, _check_file, load_decomposed_mat, recording_from_pulses
+from .spikes import SpikeTrains
+
+#: Recording formats: ours (.mat), openhdemg's JSON (ours to read), and openhdemg's own readers.
+RECORDING_FORMATS = ("auto", "mat", "emgfile", "openhdemg-otb", "openhdemg-demuse")
+#: Keys every emgfile JSON must hold for us (and openhdemg's ``emg_from_json`` reads them all).
+EMGFILE_KEYS = ("SOURCE", "FILENAME", "RAW_SIGNAL", "REF_SIGNAL", "ACCURACY", "IPTS", "MUPULSES", "FSAMP",
+                "IED", "EMG_LENGTH", "NUMBER_OF_MUS", "BINARY_MUS_FIRING", "EXTRAS")
+_INSTALL = "pip install 'neuromech[openhdemg]'"
+
+
+def recording_format(path: str | os.PathLike, fmt: str = "auto") -> str:
+    """The format of a recording file: ``fmt``, or from the suffix (.mat, .json) when "auto"."""
+    if fmt not in RECORDING_FORMATS:
+        raise InputError("format", f"unknown recording format {fmt!r}", ", ".join(RECORDING_FORMATS))
+    if fmt != "auto":
+        return fmt
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix == ".mat":
+        return "mat"
+    if suffix == ".json":
+        return "emgfile"
+    raise InputError(os.fspath(path), f"cannot tell the recording format from the suffix {suffix or '(none)'!r}",
+                     "a decomposed .mat or an openhdemg .json emgfile (or name the format: "
+                     + ", ".join(RECORDING_FORMATS[1:]) + ")")
+
+
+def load_recording(path: str | os.PathLike, n_units: int | None = None,
+                   unit_order: str | Sequence[int] | None = None, require_force: bool = True,
+                   fmt: str = "auto") -> DecomposedRecording:
+    """A decomposed recording from any supported file (:data:`RECORDING_FORMATS`); the arguments
+    are :func:`neuromech.loaders.load_decomposed_mat`'s, whatever the format."""
+    kind = recording_format(path, fmt)
+    if kind == "mat":
+        return load_decomposed_mat(path, n_units=n_units, unit_order=unit_order, require_force=require_force)
+    p = _check_file(path)
+    if kind == "emgfile":
+        fs, pulses0, force = read_emgfile(p)
+    else:
+        fs, pulses0, force = _through_openhdemg(p, kind)
+    if require_force and force.size == 0:
+        raise InputError(p, "no REF_SIGNAL (the force)", "an emgfile with its reference signal")
+    for j, a in enumerate(pulses0):
+        if a.size and (not np.all(np.isfinite(a)) or np.any(a != np.round(a)) or a.min() < 0):
+            raise InputError(p, f"MUPULSES entry {j + 1} holds an index that is not an integer >= 0",
+                             "sample indices counted from 0")
+    # recording_from_pulses takes MATLAB's indices (from 1): openhdemg's count from 0
+    return recording_from_pulses(p, [np.sort(a) + 1.0 for a in pulses0], fs, force, n_units, unit_order)
+
+
+def _field(p: str, data: dict, key: str):
+    try:
+        v = data[key]
+        return json.loads(v) if isinstance(v, str) else v
+    except KeyError:
+        raise InputError(p, f"missing key {key!r}", "an openhdemg emgfile (save_json_emgfile)") from None
+    except ValueError:
+        raise InputError(p, f"{key} is not valid JSON") from None
+
+
+def read_emgfile(path: str | os.PathLike) -> tuple[float, list[np.ndarray], np.ndarray]:
+    """(FSAMP in Hz, each unit's discharge sample indices counted from 0, the reference signal)
+    from an openhdemg JSON emgfile (gzip-compressed, as ``save_json_emgfile`` writes, or plain)."""
+    p = _check_file(path)
+    try:
+        with open(p, "rb") as f:
+            raw = f.read()
+        text = gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw
+        data = json.loads(text.decode("utf-8"))
+    except (OSError, EOFError, gzip.BadGzipFile) as e:
+        raise InputError(p, f"not a readable emgfile ({type(e).__name__})") from None
+    except (UnicodeDecodeError, ValueError):
+        raise InputError(p, "not JSON (an openhdemg emgfile is gzip-compressed JSON)") from None
+    if not isinstance(data, dict):
+        raise InputError(p, "not an openhdemg emgfile (a JSON object)")
+    try:
+        fs = float(_field(p, data, "FSAMP"))
+    except (TypeError, ValueError):
+        raise InputError(p, "FSAMP is not a number") from None
+    if not math.isfinite(fs) or not 0 < fs <= 1e6:
+        raise InputError(p, f"FSAMP = {fs:g} Hz", "(0, 1e6] Hz (HD-sEMG: ~2048 Hz)")
+    mp = _field(p, data, "MUPULSES")
+    if not isinstance(mp, list):
+        raise InputError(p, "MUPULSES is not a list of discharge lists")
+    pulses = []
+    for j, e in enumerate(mp):
+        try:
+            pulses.append(np.asarray(e if isinstance(e, list) else [e], dtype=float).ravel())
+        except (TypeError, ValueError):
+            raise InputError(p, f"MUPULSES entry {j + 1} is not numeric") from None
+    if not pulses:
+        raise InputError(p, "MUPULSES holds no unit", ">= 1 unit")
+    ref = _field(p, data, "REF_SIGNAL") if "REF_SIGNAL" in data else {"data": []}
+    try:
+        rows = ref.get("data", []) if isinstance(ref, dict) else []
+        force = np.asarray([r[0] if isinstance(r, list) else r for r in rows], dtype=float)
+    except (TypeError, ValueError, IndexError):
+        raise InputError(p, "REF_SIGNAL is not a numeric table") from None
+    if force.size and not np.all(np.isfinite(force)):
+        raise InputError(p, "REF_SIGNAL holds NaN or infinite samples", "finite numbers")
+    return fs, pulses, force
+
+
+def _through_openhdemg(p: str, kind: str) -> tuple[float, list[np.ndarray], np.ndarray]:
+    """Read with openhdemg's own reader (the extra); the same triple as :func:`read_emgfile`."""
+    try:
+        import openhdemg.library as emg
+    except ImportError:
+        raise InputError("format", f"{kind} reads through openhdemg, which is not installed", _INSTALL) from None
+    try:
+        if kind == "openhdemg-otb":
+            e = emg.emg_from_otb(filepath=p)
+        else:
+            e = emg.emg_from_demuse(filepath=p)
+    except Exception as exc:   # openhdemg raises KeyError, ValueError, ... on a file it cannot read
+        raise InputError(p, f"openhdemg could not read it ({type(exc).__name__}: {str(exc)[:120]})") from None
+    ref = e.get("REF_SIGNAL")
+    force = np.asarray(ref.iloc[:, 0], dtype=float) if ref is not None and getattr(ref, "shape", (0, 0))[1] else np.empty(0)
+    return float(e["FSAMP"]), [np.asarray(a, dtype=float).ravel() for a in e["MUPULSES"]], force
+
+
+def _split_table(columns, data, index=None) -> str:
+    return json.dumps({"columns": list(columns), "index": list(range(len(data))) if index is None else index,
+                       "data": data}, separators=(",", ":"))
+
+
+def _binary_table(n: int, m: int, by_row: dict[int, list[int]]) -> str:
+    """BINARY_MUS_FIRING (n samples x m units of 0/1) in split form, built row by row as text: most
+    rows hold no discharge and share one string (a list of lists would cost ~30 bytes an entry)."""
+    zero = "[" + ",".join(["0"] * m) + "]"
+
+    def row(r):
+        cols = by_row.get(r)
+        if cols is None:
+            return zero
+        v = ["0"] * m
+        for c in cols:
+            v[c] = "1"
+        return "[" + ",".join(v) + "]"
+
+    return ('{"columns":[' + ",".join(map(str, range(m))) + '],"index":[' + ",".join(map(str, range(n)))
+            + '],"data":[' + ",".join(row(r) for r in range(n)) + "]}")
+
+
+def save_emgfile(path: str | os.PathLike, spikes: SpikeTrains, fsamp_Hz: float, duration_s: float,
+                 force: np.ndarray | None = None, source_name: str = "neuromech",
+                 units: Sequence[int] | None = None, compresslevel: int = 4) -> None:
+    """Write spike trains as an openhdemg emgfile (gzip JSON, atomically).
+
+    ``spikes``: times in s, put on the sample grid of ``fsamp_Hz`` (Hz; index round(t fsamp), from
+    0); ``duration_s``: the record's length (EMG_LENGTH = round(duration fsamp) samples);
+    ``force`` (optional): the reference signal, one value per sample (e.g. a simulated force in N
+    resampled on the grid); ``units``: which trains (0-based, default every train with a
+    discharge), in this order. SOURCE is "CUSTOMCSV" (openhdemg's tag for a file it did not
+    decompose itself: its tools then accept it).
+    """
+    from .result import atomic_write
+
+    if not (isinstance(fsamp_Hz, (int, float)) and math.isfinite(fsamp_Hz) and 0 < fsamp_Hz <= 1e6):
+        raise InputError("fsamp_Hz", f"{fsamp_Hz!r}", "(0, 1e6] Hz")
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
+        raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
+    n = int(round(duration_s * fsamp_Hz))
+    sel = [i for i in range(spikes.n_units) if spikes.unit(i).size] if units is None else [int(u) for u in units]
+    if not sel:
+        raise InputError("spikes", "no unit discharges", ">= 1 discharge")
+    pulses, by_row = [], {}
+    for c, i in enumerate(sel):
+        k = np.unique(np.round(spikes.unit(i) * fsamp_Hz).astype(np.int64))
+        k = k[(k >= 0) & (k < n)]
+        pulses.append(k.tolist())
+        for r in k.tolist():
+            by_row.setdefault(r, []).append(c)
+    m = len(sel)
+    if force is None:
+        ref = _split_table([], [])
+    else:
+        f = np.asarray(force, dtype=float).ravel()
+        if f.size != n or not np.all(np.isfinite(f)):
+            raise InputError("force", f"{f.size} samples (finite?)", f"{n} finite samples (duration x fsamp)")
+        ref = _split_table([0], [[float(v)] for v in f])
+    empty = _split_table([], [])
+    doc = {
+        "SOURCE": json.dumps("CUSTOMCSV"), "FILENAME": json.dumps(source_name),
+        "RAW_SIGNAL": empty, "REF_SIGNAL": ref, "ACCURACY": empty, "IPTS": empty,
+        "MUPULSES": json.dumps(pulses), "FSAMP": json.dumps(float(fsamp_Hz)), "IED": json.dumps(0.0),
+        "EMG_LENGTH": json.dumps(n), "NUMBER_OF_MUS": json.dumps(m),
+        "BINARY_MUS_FIRING": _binary_table(n, m, by_row), "EXTRAS": empty,
+    }
+
+    def write(tmp):
+        with gzip.open(tmp, "wt", encoding="utf-8", compresslevel=compresslevel) as fh:
+            json.dump(doc, fh)
+
+    atomic_write(path, write, suffix=".json")

@@ -1,0 +1,187 @@
+"""openhdemg emgfiles (neuromech.emgfile, issue 16 item 3): our reader and writer, and openhdemg's
+own reader and writer on them where the extra is installed (skipped cleanly otherwise)."""
+from __future__ import annotations
+
+import builtins
+import gzip
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import neuromech as nm
+from neuromech.emgfile import load_recording, read_emgfile, save_emgfile
+from neuromech.errors import InputError
+from neuromech.spikes import SpikeTrains
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "decomposed-hdsemg"
+
+try:
+    import matplotlib
+
+    matplotlib.use("Agg")             # openhdemg's tools open windows otherwise
+    import openhdemg.library as emg   # the extra
+except Exception:   # ImportError, or its GUI toolkit missing
+    emg = None
+needs_openhdemg = pytest.mark.skipif(emg is None, reason="openhdemg (neuromech[openhdemg]) not installed")
+
+
+def _trains(fs=2048.0):
+    rng = np.random.default_rng(0)
+    # on the sample grid, as decomposed discharges are
+    return SpikeTrains.from_lists([np.sort(rng.choice(np.arange(100, 4000), 40, replace=False)) / fs
+                                   for _ in range(5)] + [np.empty(0)])
+
+
+def test_roundtrip_keeps_trains_and_force(tmp_path):
+    fs, dur = 2048.0, 2.5
+    sp = _trains(fs)
+    force = np.sin(np.arange(int(dur * fs)) / fs)
+    p = tmp_path / "r.json"
+    save_emgfile(p, sp, fs, dur, force=force)
+    assert p.read_bytes()[:2] == b"\x1f\x8b"   # gzip, as openhdemg saves
+    rec = load_recording(p, unit_order=None)
+    assert rec.fsamp_Hz == fs and rec.n_decomposed == 5   # the silent train is not written
+    for i in range(5):
+        np.testing.assert_allclose(rec.spikes.unit(i), sp.unit(i), atol=1e-12)
+    np.testing.assert_allclose(rec.force, force)
+    # openhdemg counts samples from 0: the first discharge index of unit 1 is t * fs
+    _, pulses, _ = read_emgfile(p)
+    assert pulses[0][0] == round(sp.unit(0)[0] * fs)
+
+
+@pytest.mark.parametrize("content, problem", [
+    (b"not json at all", "not JSON"),
+    (gzip.compress(b"[1, 2]"), "JSON object"),
+    (gzip.compress(json.dumps({"FSAMP": "2048"}).encode()), "MUPULSES"),
+    (gzip.compress(json.dumps({"FSAMP": "-1", "MUPULSES": "[[1]]"}).encode()), "FSAMP"),
+    (gzip.compress(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1.5]]", "REF_SIGNAL":
+                               json.dumps({"columns": [0], "index": [0], "data": [[0.0]]})}).encode()), "integer"),
+    (gzip.compress(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1]]"}).encode()), "REF_SIGNAL"),
+])
+def test_bad_emgfiles_are_one_line_errors(tmp_path, content, problem):
+    p = tmp_path / "bad.json"
+    p.write_bytes(content)
+    with pytest.raises(InputError) as e:
+        load_recording(p)
+    assert problem in str(e.value) and str(p) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_unknown_suffix_and_format(tmp_path):
+    p = tmp_path / "x.txt"
+    p.write_text("x")
+    with pytest.raises(InputError, match="format"):
+        load_recording(p)
+    with pytest.raises(InputError, match="openhdemg-otb"):
+        load_recording(p, fmt="otb")
+
+
+def test_openhdemg_readers_without_the_extra_say_how_to_install(tmp_path, monkeypatch):
+    real_import = builtins.__import__
+
+    def no_openhdemg(name, *a, **k):
+        if name.startswith("openhdemg"):
+            raise ImportError(name)
+        return real_import(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_openhdemg)
+    p = tmp_path / "x.mat"
+    p.write_bytes(b"")
+    with pytest.raises(InputError, match=r"neuromech\[openhdemg\]"):
+        load_recording(p, fmt="openhdemg-otb")
+
+
+CFG = """
+preset = "fusion_M1"
+[input]
+kind = "spike_trains"
+path = "{path}"
+[simulation]
+duration_s = 2.5
+"""
+
+
+def test_config_takes_an_emgfile_and_simulate_writes_one(tmp_path):
+    from neuromech.cli import main
+
+    fs, dur = 2048.0, 2.5
+    sp = _trains(fs)
+    src = tmp_path / "in.json"
+    save_emgfile(src, sp, fs, dur, force=np.zeros(int(dur * fs)))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CFG.format(path=src.name))
+    out, out_json = tmp_path / "f.csv", tmp_path / "trains.json"
+    assert main(["simulate", str(cfg), "-o", str(out), "--emgfile", str(out_json)]) == 0
+    rec = load_recording(out_json, unit_order=None)
+    assert rec.fsamp_Hz == fs
+    # the config placed the file's units by first discharge: the same set of trains comes back
+    got = sorted(tuple(np.round(rec.spikes.unit(i) * fs).astype(int)) for i in range(rec.n_decomposed))
+    want = sorted(tuple(np.round(sp.unit(i) * fs).astype(int)) for i in range(5))
+    assert got == want
+    # its force is the run's, on the emgfile's grid
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    t = np.arange(rec.force.size) / fs
+    np.testing.assert_allclose(rec.force, np.interp(t, data[:, 0], data[:, 1]), atol=1e-6 * data[:, 1].max())
+    assert rec.force.max() > 0.01
+
+
+@pytest.mark.skipif(not (DATA / "TA_35_D.mat").exists(), reason="shared data absent")
+def test_real_recording_as_emgfile_gives_the_same_force(tmp_path):
+    from neuromech.loaders import load_decomposed_mat
+
+    mat = load_decomposed_mat(DATA / "TA_35_D.mat")
+    js = tmp_path / "TA_35_D.json"
+    save_emgfile(js, mat.spikes, mat.fsamp_Hz, mat.duration_s, force=mat.force)
+    rec = load_recording(js)
+    assert rec.n_decomposed == mat.n_decomposed
+    for i in range(mat.n_decomposed):
+        np.testing.assert_allclose(rec.spikes.unit(i), mat.spikes.unit(i), atol=1e-9)
+    np.testing.assert_array_equal(rec.force, mat.force)
+
+
+@needs_openhdemg
+def test_openhdemg_loads_our_emgfile_and_computes_rates(tmp_path):
+    fs, dur = 2048.0, 2.5
+    sp = _trains(fs)
+    p = tmp_path / "ours.json"
+    save_emgfile(p, sp, fs, dur, force=np.linspace(0, 1, int(dur * fs)))
+    e = emg.emg_from_json(str(p))
+    assert e["NUMBER_OF_MUS"] == 5 and e["FSAMP"] == fs
+    for i in range(5):
+        np.testing.assert_array_equal(np.asarray(e["MUPULSES"][i]), np.round(sp.unit(i) * fs).astype(int))
+    assert e["BINARY_MUS_FIRING"].shape == (int(dur * fs), 5)
+    assert int(e["BINARY_MUS_FIRING"].values.sum()) == 5 * 40
+    # one of its analyses on our file: the discharge rate over the whole record
+    dr = emg.compute_dr(emgfile=e, start_steady=200, end_steady=4000)   # no GUI selection
+    assert np.all(np.isfinite(np.asarray(dr["DR_all"], dtype=float)))
+
+
+@needs_openhdemg
+def test_we_read_what_openhdemg_saves(tmp_path):
+    e = emg.emg_from_samplefile()
+    p = tmp_path / "theirs.json"
+    emg.save_json_emgfile(e, str(p))
+    fs, pulses, force = read_emgfile(p)
+    assert fs == float(e["FSAMP"]) and len(pulses) == e["NUMBER_OF_MUS"]
+    for a, b in zip(pulses, e["MUPULSES"]):
+        np.testing.assert_array_equal(a, np.asarray(b, dtype=float))
+    np.testing.assert_allclose(force, np.asarray(e["REF_SIGNAL"].iloc[:, 0], dtype=float))
+
+
+@needs_openhdemg
+def test_otb_file_through_openhdemgs_reader_runs_a_config(tmp_path):
+    import os
+
+    from neuromech.cli import main
+
+    p = os.path.join(os.path.dirname(emg.__file__), "decomposed_test_files", "otb_testfile.mat")
+    rec = load_recording(p, fmt="openhdemg-otb", unit_order=None)
+    theirs = emg.emg_from_samplefile()
+    assert rec.n_decomposed == theirs["NUMBER_OF_MUS"]
+    for i in range(rec.n_decomposed):   # openhdemg's 0-based samples -> our times
+        np.testing.assert_allclose(rec.spikes.unit(i), np.asarray(theirs["MUPULSES"][i]) / theirs["FSAMP"])
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(CFG.replace("duration_s = 2.5", "duration_s = 5.0").format(path=p)
+                   .replace('[input]\n', '[input]\nformat = "openhdemg-otb"\n'))
+    assert main(["simulate", str(cfg), "-o", str(tmp_path / "f.csv")]) == 0
