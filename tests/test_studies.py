@@ -171,7 +171,7 @@ def test_run_study_calcium_writes_summary_and_figures(tmp_path):
 
 def test_study_names_and_unknown_study():
     assert STUDY_NAMES == ("recruitment", "calcium", "activation", "fusion", "twitch", "voluntary",
-                           "fes-protocol")
+                           "fes-protocol", "fatigue")
     for name in STUDY_NAMES:
         assert callable(study_module(name).run)
     with pytest.raises(InputError, match="allowed: recruitment"):

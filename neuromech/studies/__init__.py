@@ -10,12 +10,16 @@ fusion         :mod:`.fusion`                 Fig 7-9: tetani of M1/M2 at 5-100 
 twitch         :mod:`.twitch`                 Fig 10-11: the same with the twitch model
 voluntary      :mod:`.voluntary`              Fig 12-14: 10-100 % MVC, hill vs twitch
 fes-protocol   :mod:`.fes_protocol`           Fig 15-16: quadriceps, 8 trains, 0.4-3.15 mA
+fatigue        :mod:`.fatigue`                not in the paper (issue 14): Burke test,
+                                              frequency, evoked vs voluntary, recovery
 =============  =============================  ===========================================
 
 Every study writes its PNG figures and a ``summary.json`` (numbers, the parameters used, wall
 time, and a ``paper_findings`` block saying which of the paper's qualitative claims come out of
 this implementation) into ``out_dir/<name>/``. Parameters are the presets' as they are: nothing is
-tuned to reproduce the paper.
+tuned to reproduce the paper. The ``fatigue`` study is not the paper's: its checks are in a
+``fatigue_findings`` block (also in the index of :func:`run_all`), never in ``paper_findings``, so
+that the count of the paper's findings does not change.
 
 >>> from neuromech.studies import run_study
 >>> summary = run_study("calcium", "out")          # doctest: +SKIP
@@ -32,7 +36,8 @@ from ..errors import InputError
 from ..result import atomic_write_text
 from ._common import jsonable, out_folder
 
-STUDY_NAMES = ("recruitment", "calcium", "activation", "fusion", "twitch", "voluntary", "fes-protocol")
+STUDY_NAMES = ("recruitment", "calcium", "activation", "fusion", "twitch", "voluntary", "fes-protocol",
+               "fatigue")
 
 _MODULES = {name: name.replace("-", "_") for name in STUDY_NAMES}
 
@@ -55,7 +60,8 @@ def run_study(name: str, out_dir: str | os.PathLike) -> dict:
 def run_all(out_dir: str | os.PathLike, names=STUDY_NAMES) -> dict:
     """Run every study (in :data:`STUDY_NAMES` order) and write ``out_dir/summary.json``.
 
-    The index records each study's wall time (s), folder and paper findings. A study that raises
+    The index records each study's wall time (s), folder and paper findings (the fatigue study:
+    ``paper_findings`` empty, its checks under ``fatigue_findings``). A study that raises
     is recorded with its error and the others still run; a RuntimeError naming the failed
     studies is raised at the end, after the index is written.
     """
@@ -70,6 +76,8 @@ def run_all(out_dir: str | os.PathLike, names=STUDY_NAMES) -> dict:
             s = run_study(n, out)
             index["studies"][n] = {"wall_time_s": time.perf_counter() - t0, "folder": n,
                                    "paper_findings": s.get("paper_findings", {})}
+            if "fatigue_findings" in s:   # not the paper's: kept apart from its findings
+                index["studies"][n]["fatigue_findings"] = s["fatigue_findings"]
         except Exception as exc:  # noqa: BLE001 - recorded, then re-raised below
             index["studies"][n] = {"wall_time_s": time.perf_counter() - t0, "folder": n,
                                    "error": f"{type(exc).__name__}: {exc}"}
