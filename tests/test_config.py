@@ -75,6 +75,16 @@ def test_fes_example_is_eight_trains_of_increasing_intensity():
     assert cfg.simulation.duration_s >= trains[-1].onset_s + 1.5 + 1.0
 
 
+def test_fatigue_example_is_300s_of_intermittent_fes_with_fatigue_on():
+    """The issue-14 speed case (benchmarks/bench_fatigue.py): 5 s on / 5 s off at 30 Hz for 300 s."""
+    cfg = load_config(EXAMPLES / "fatigue_quadriceps_intermittent.toml")
+    trains = cfg.input["trains"]
+    assert cfg.params.name == "quadriceps" and cfg.params["fatigue"]["enabled"] is True
+    assert [t.onset_s for t in trains] == pytest.approx([10.0 * k for k in range(30)])
+    assert all(t.duration_s == 5.0 and t.frequency_Hz == 30.0 and t.intensity_mA == 2.5 for t in trains)
+    assert cfg.simulation.duration_s == 300.0 and cfg.simulation.dt_s == 1e-4
+
+
 def test_voluntary_example_drive():
     cfg = load_config(EXAMPLES / "voluntary_50mvc.toml")
     d = cfg.input["drive"]
