@@ -270,7 +270,7 @@ def _fig_burke(plt, b):
     return fig
 
 
-def _fig_intermittent(plt, series, onsets_s, title):
+def _fig_intermittent(plt, series, title):
     """``series``: label -> (Result, plateau means)."""
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2), gridspec_kw={"width_ratios": [2, 1]})
     for j, (label, (res, means)) in enumerate(series.items()):
@@ -335,12 +335,12 @@ def run(out_dir: str | os.PathLike, *, protocol_s: float = PROTOCOL_S, burke_s: 
     figures = [save(_fig_burke(plt, b), folder, "fatigue_burke.png")]
     figures.append(save(_fig_intermittent(
         plt, {f"{f:g} Hz": (fq["runs"][f]["result"], fq["runs"][f]["plateau_means_N"]) for f in FREQUENCIES_HZ},
-        fq["onsets_s"], f"quadriceps (3250 units), FES {FREQ_INTENSITY_MA:g} mA, 5 s on / 5 s off: 20 vs 50 Hz"),
+        f"quadriceps (3250 units), FES {FREQ_INTENSITY_MA:g} mA, 5 s on / 5 s off: 20 vs 50 Hz"),
         folder, "fatigue_frequency.png"))
     figures.append(save(_fig_intermittent(
         plt, {f"FES {EVV_INTENSITY_MA:g} mA, {EVV_FREQUENCY_HZ:g} Hz": (ev["fes"], ev["fes_plateau_means_N"]),
               f"voluntary {ev['tuning']['level_percent']:.1f} % MVC": (ev["voluntary"], ev["voluntary_plateau_means_N"])},
-        ev["onsets_s"], "fusion_M1 (500 units), same initial force: evoked vs voluntary"),
+        "fusion_M1 (500 units), same initial force: evoked vs voluntary"),
         folder, "fatigue_evoked_vs_voluntary.png"))
     figures.append(save(_fig_recovery(plt, rc), folder, "fatigue_recovery.png"))
 
