@@ -73,9 +73,10 @@ def timed(args: list[str], repeat: int) -> dict:
             "walls_s": [r["wall_s"] for r in runs], "peak_MB": max(r["peak_MB"] for r in runs)}
 
 
-def paired(on: list[str], off: list[str], repeat: int) -> dict:
+def paired(on: list[str], off: list[str], repeat: int, warmup: bool = True) -> dict:
     """``on`` and ``off`` in turn after a warm-up of each; medians and pair-by-pair ratios on / off."""
-    run_command(on), run_command(off)
+    if warmup:
+        run_command(on), run_command(off)
     a, b = [], []
     for _ in range(repeat):
         a.append(run_command(on))
@@ -142,10 +143,12 @@ def main(argv=None) -> int:
         res["F1_1ms"] = timed(simulate_cmd(F1, tmp / "f1ms.csv", f1_sets + ["simulation.output_dt_s=1e-3"]), repeat)
     progress("F1 fatigue on / off, whole command, in turn")
     res["F1_on_off"] = paired(simulate_cmd(F1, tmp / "on.csv", f1_sets),
-                              simulate_cmd(F1, tmp / "off.csv", f1_sets + ["fatigue.enabled=false"]), repeat)
+                              simulate_cmd(F1, tmp / "off.csv", f1_sets + ["fatigue.enabled=false"]), repeat,
+                              warmup=not a.quick)
     progress("P2 (voluntary, 2316 groups) fatigue on / off, whole command, in turn")
     res["P2_on_off"] = paired(simulate_cmd(P2, tmp / "on.csv", p2_sets + ["fatigue.enabled=true"]),
-                              simulate_cmd(P2, tmp / "off.csv", p2_sets), repeat)
+                              simulate_cmd(P2, tmp / "off.csv", p2_sets), repeat,
+                              warmup=not a.quick)
     progress("P2 fatigue on / off, simulate() in this process, in turn")
     res["P2_simulate_on_off"] = in_process_ratio(P2, p2_sets, repeat)
     load1 = os.getloadavg()

@@ -255,7 +255,7 @@ def _fig_burke(plt, b):
     ax1.set_ylabel("peak force / first train's peak (1)")
     ax1.set_ylim(0, 1.05)
     ax1.set_title("Burke test, fusion_M1: peak force per train (dotted: class limits)")
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, loc="lower left")
     r, t = b["result"], b["result"].time_s
     last0 = (b["n_trains"] - 1) * BURKE_PERIOD_S
     for j, typ in enumerate(TYPES):
@@ -266,7 +266,7 @@ def _fig_burke(plt, b):
     ax2.set_xlabel("time from train onset (ms)")
     ax2.set_ylabel("force of the type (N)")
     ax2.set_title("13 pulses at 40 Hz, 3.15 mA: first and last (120th) train")
-    ax2.legend(fontsize=7, ncol=2)
+    ax2.legend(fontsize=7, ncol=2, loc="upper right")
     return fig
 
 
@@ -281,12 +281,12 @@ def _fig_intermittent(plt, series, title):
     ax1.set_xlabel("time (s)")
     ax1.set_ylabel("muscle force (N)")
     ax1.set_title(title)
-    ax1.legend(fontsize=8)
+    ax1.legend(fontsize=8, loc="upper right")
     ax2.set_xlabel("contraction (5 s on / 5 s off)")
     ax2.set_ylabel("plateau mean / first plateau mean (1)")
     ax2.set_ylim(0, 1.05)
     ax2.set_title(f"plateau mean (last {PLATEAU_S:g} s of each contraction)")
-    ax2.legend(fontsize=8)
+    ax2.legend(fontsize=8, loc="lower left")
     return fig
 
 
@@ -311,7 +311,7 @@ def _fig_recovery(plt, rc):
     ax2.set_xlabel("time (s)")
     ax2.set_ylabel("mean fatigue of the type's units (1)")
     ax2.set_title(f"fatigue state, recovering with tau_rec = {rc['tau_rec_s']['FF']:g} s (Ding et al. 2003)")
-    ax2.legend(fontsize=8)
+    ax2.legend(fontsize=8, loc="center right")
     return fig
 
 
