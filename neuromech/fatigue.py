@@ -36,6 +36,7 @@ CasADi symbols.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,6 +98,37 @@ def step(f0, q, a, b, dt, phi_1):
     ``phi_1``: x -> (1 - e^-x) / x (the scheme's, Taylor or exact). Returns (f1, x = (a q + b) dt)."""
     x = (a * q + b) * dt
     return f0 + (a * q - (a * q + b) * f0) * dt * phi_1(x), x
+
+
+def peak_release(tau_1_s: float, tau_2_s: float) -> float:
+    """max_s h(s) of eq 5's kernel, in closed form: h' = 0 where e^(-s/tau_1) = tau_1 / (5 tau_2 + tau_1)."""
+    e = tau_1_s / (5.0 * tau_2_s + tau_1_s)
+    return float((1.0 - e) ** 5 * e ** (tau_1_s / tau_2_s))
+
+
+def release_bound(min_isi_s: float, tau_1_s: float, tau_2_s: float) -> float:
+    """An upper bound of q(t) = sum_k h(t - t_k) for a train whose discharges are at least
+    ``min_isi_s`` apart: the newest one gives at most max h, the j-th before it at most
+    e^(-j min_isi / tau_2) (h(s) <= e^(-s/tau_2)), so q <= max h + e^-d / (1 - e^-d), d = min_isi / tau_2."""
+    if min_isi_s <= 0.0:
+        return math.inf
+    d = min_isi_s / tau_2_s
+    return peak_release(tau_1_s, tau_2_s) + math.exp(-d) / -math.expm1(-d)
+
+
+def max_step_x(params: Parameters, type_index: np.ndarray, min_isi_s: np.ndarray, dt_s: float) -> float:
+    """The largest x = (a q + b) dt the fatigue step can meet, from every train's shortest
+    inter-spike interval (``min_isi_s``, s, inf for a train of one spike; ``type_index`` its type;
+    shapes (G,)) and :func:`release_bound`."""
+    consts = type_constants(params)
+    cts = cal.calcium_types(params)
+    x = 0.0
+    for ti in np.unique(type_index):
+        isi = float(np.min(min_isi_s[type_index == ti]))
+        q = release_bound(isi, cts[ti].tau_1_s, cts[ti].tau_2_s) if math.isfinite(isi) else \
+            peak_release(cts[ti].tau_1_s, cts[ti].tau_2_s)
+        x = max(x, (consts[ti, 0] * q + consts[ti, 1]) * dt_s)
+    return x
 
 
 def capacity(f):

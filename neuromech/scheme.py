@@ -90,7 +90,8 @@ def _phi_taylor(x):
 
 
 #: Largest x = (a q + b) dt of the fatigue step (neuromech.fatigue) for its cubic phi_1 (truncation
-#: x^4/120 < 1e-14); the presets give x <= ~1e-4 at 100 Hz (FF: a = 0.82 /s, q <= ~1, dt = 0.1 ms).
+#: x^4/120 < 1e-14); the presets give x <= ~4e-4 even for trains at the 2 ms refractory limit (FF:
+#: a = 0.82 /s, q <= 4.5, dt = 0.1 ms).
 FATIGUE_X_MAX = 1e-3
 
 
@@ -180,8 +181,9 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     the width of the rounded eq-6 switch as a fraction of U_c (:func:`active_integral_smooth`).
     ``fatigue=True``: the unit also carries its fatigue state f (:mod:`neuromech.fatigue`), an
     extra last input ``f`` and output ``f1``; ``tp`` then ends with ``fatigue.TYPE_PARAMS``; the
-    capacity (1 - f) at mid-step scales the unit's shares of F_max and k_max, and ``x`` is the
-    larger of eq 23's and the fatigue step's r dt (both use phi_1).
+    capacity (1 - f) at mid-step scales the unit's shares of F_max and k_max. In "taylor" mode the
+    fatigue step's x = (a q + b) dt must stay <= FATIGUE_X_MAX (:func:`neuromech.fatigue.max_step_x`
+    bounds it from the trains before a run).
     """
     c = ca.SX.sym("c", 6)
     u0 = ca.SX.sym("u")
@@ -206,9 +208,11 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     if fatigue:
         f0 = ca.SX.sym("f")
         phi1 = _phi1_fatigue if exp_mode == "taylor" else (lambda x: _phi_exact(x)[0])
-        # a q = (a / R) (u - U_r), u averaged over the step (linear): a / R is the same for every
-        # unit of a type, so the compiled loop hoists it (no division per unit and step)
-        f1, x_f = fat.step(f0, 0.5 * (u0 + u1) - g["U_r"], g["fat_a"] / g["R"], g["fat_b"], dt, phi1)
+        # a q dt = (a dt / R) (u - U_r), u averaged over the step (linear): a dt / R and b dt are the
+        # same for every unit of a type, so the compiled loop hoists them (no division per unit and
+        # step). x_f = (a q + b) dt is not checked here: simulate bounds it beforehand
+        # (fatigue.max_step_x, FATIGUE_X_MAX)
+        f1, _ = fat.step(f0, 0.5 * (u0 + u1) - g["U_r"], g["fat_a"] * dt / g["R"], g["fat_b"] * dt, 1.0, phi1)
         w_cap = w * fat.capacity(0.5 * (f0 + f1))                    # mid-step: symmetric
         k_max_i, F_max_i = w_cap * mpd["k_max"], w_cap * mpd["F_max"]
     r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
@@ -219,8 +223,7 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     outs = [c1, u1, k1, F1, active1 * w, relaxed1 * w, x]
     ins, in_names, out_names = [c, u0, k, F, w, tpv, mid, mpv], ["c", "u", "k", "F", "w", "tp", "mid", "mp"], \
         ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"]
-    if fatigue:   # one range check for both polynomials: x_f <= FATIGUE_X_MAX <=> the scaled x_f <= TAYLOR_X_MAX
-        outs[-1] = ca.fmax(x, x_f * (TAYLOR_X_MAX / FATIGUE_X_MAX))
+    if fatigue:
         ins, outs, in_names, out_names = ins + [f0], outs + [f1], in_names + ["f"], out_names + ["f1"]
     return ca.Function("group_step", ins, ca.cse(outs), in_names, out_names)
 

@@ -266,7 +266,10 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     slot_type = np.searchsorted(ts, np.arange(n_cap), side="right") - 1
     X0[rows.index("u")] = TP[slot_type, scheme.TYPE_PARAMS.index("U_r")]  # at rest
     ts = ts.astype(float)
-    for exp_mode in ("taylor", "exact"):
+    modes = ("taylor", "exact")
+    if fatigue and fat.max_step_x(params, groups.type_index, _min_isi(groups.spikes), dt) > scheme.FATIGUE_X_MAX:
+        modes = ("exact",)   # the fatigue step's cubic phi_1 could leave its range: libm's exp throughout
+    for exp_mode in modes:
         shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode, fatigue)
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
@@ -285,6 +288,19 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
                     n_units=muscle.n_units, n_spikes=int(spikes.times.size),
                     build_s=t_built - t_wall, wall_s=wall, kernel=shape.__dict__)
     return res
+
+
+def _min_isi(trains: SpikeTrains) -> np.ndarray:
+    """(G,) shortest inter-spike interval of every train, s (inf for fewer than two spikes)."""
+    t, off = trains.times, trains.offsets
+    out = np.full(trains.n_units, np.inf)
+    has = np.diff(off) > 1
+    if has.any():
+        d = np.diff(t)
+        j = off[1:-1]
+        d[j[(j >= 1) & (j <= d.size)] - 1] = np.inf   # the gap from one train's last spike to the next's first
+        out[has] = np.minimum.reduceat(d, off[:-1][has])   # each segment: its train's intervals, then gaps
+    return out
 
 
 def check_physical(res: Result) -> None:

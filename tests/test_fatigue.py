@@ -261,3 +261,40 @@ def test_config_fatigue_section_cli(tmp_path, capsys):
     assert main(["simulate", str(cfg), "-o", str(out), "--model", "twitch"]) == 2
     err = capsys.readouterr().err
     assert "fatigue.enabled" in err and len(err.strip().splitlines()) == 1
+
+
+def test_release_bound_bounds_the_release_of_any_train_so_spaced():
+    ct = cal.calcium_types(nm.load_preset("fusion_M1"))[3]   # FF: the fastest decay
+    s = np.linspace(0.0, 0.1, 100001)
+    assert fat.peak_release(ct.tau_1_s, ct.tau_2_s) == pytest.approx(
+        cal.release_kernel(s, ct.tau_1_s, ct.tau_2_s).max(), rel=1e-7)   # the grid max is a little below
+    rng = np.random.default_rng(1)
+    for isi in (0.002, 0.005, 0.02):
+        train = np.cumsum(isi + rng.exponential(0.2 * isi, 200))   # every gap >= isi
+        t = np.linspace(0.0, train[-1] + 0.05, 200001)
+        q = fat.release_drive(cal.calcium(t, train, ct, 0.0), ct.U_r, ct.R)
+        bound = fat.release_bound(isi, ct.tau_1_s, ct.tau_2_s)
+        assert q.max() <= bound and q.max() > 0.5 * bound   # a bound, and not a loose one
+
+
+def test_a_run_beyond_the_cubic_range_uses_the_exact_exponential():
+    """kappa 0.5 for FF at 200 Hz: x_f exceeds FATIGUE_X_MAX, the run is done with libm's exp and
+    still matches the direct reference."""
+    from neuromech import scheme
+
+    p = _on(**{"anatomy.n_units": 4, "anatomy.type_fractions.S": 0.0, "anatomy.type_fractions.FR": 0.0,
+               "anatomy.type_fractions.FI": 0.0, "anatomy.type_fractions.FF": 1.0,
+               "fatigue.FF.fatigue_per_discharge": 0.5})
+    m = nm.Muscle.from_parameters(p)
+    train = np.arange(0.0, 0.2, 0.005)
+    sp = SpikeTrains.from_lists([train] * m.n_units)
+    from neuromech.simulate import _min_isi
+
+    x = fat.max_step_x(p, np.array([3]), _min_isi(SpikeTrains.from_lists([train])), 1e-4)
+    assert x > scheme.FATIGUE_X_MAX
+    r = nm.simulate(m, sp, p, 0.3, per_unit=True)
+    assert r.info["kernel"]["exp_mode"] == "exact"
+    ct, ft = cal.calcium_types(p)[3], fat.fatigue_types(p)[3]
+    t_ref, f_ref = _reference_fatigue(train, ct, ft, p["calcium"]["tau_D_s"], 0.3, dt=1e-5)
+    np.testing.assert_allclose(r.per_unit["fatigue"][0], np.interp(r.time_s, t_ref, f_ref), rtol=2e-3, atol=2e-3)
+    assert r.per_unit["fatigue"][0, -1] > 0.9

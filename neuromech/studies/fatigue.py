@@ -309,7 +309,7 @@ def _fig_recovery(plt, rc):
     for j, typ in enumerate(TYPES):
         ax2.plot(r.time_s, r[f"fatigue_{typ}"], color=f"C{j}", label=typ)
     ax2.set_xlabel("time (s)")
-    ax2.set_ylabel("mean fatigue of the type's units (1)")
+    ax2.set_ylabel("type's force capacity lost (fraction)")
     ax2.set_title(f"fatigue state, recovering with tau_rec = {rc['tau_rec_s']['FF']:g} s (Ding et al. 2003)")
     ax2.legend(fontsize=8, loc="center right")
     return fig
