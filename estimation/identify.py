@@ -49,7 +49,9 @@ from neuromech.config import dump_parameters
 from neuromech.errors import MAX_SEED, InputError, at_least, check_int, finite_real
 from neuromech.metrics import nrmse
 from neuromech.mechanics import rest_strain
-from neuromech.parameters import SCHEMA, TYPES, Parameters
+from neuromech import calcium as cal
+from neuromech import fatigue as fat
+from neuromech.parameters import SCHEMA, TYPES, Field, Parameters
 from neuromech.recruitment import Stimulation, recruitment_fraction, recruitment_membership
 from neuromech.result import atomic_write_text, finish_figure
 from neuromech.scheme import MUSCLE_PARAMS
@@ -74,7 +76,21 @@ PARAMETERS = {
     "c2": "stimulation.c2",
     "c3": "stimulation.c3",
     **{f"frac_{t}": f"anatomy.type_fractions.{t}" for t in TYPES},
+    # fatigue (neuromech.fatigue; need fatigue.enabled = true): per type, and two muscle-level
+    # parameters that are not keys of a parameter set (MUSCLE_FATIGUE): one recovery time constant
+    # for every type, and a factor on every type's kappa (their ratios kept)
+    **{f"kappa_{t}": f"fatigue.{t}.fatigue_per_discharge" for t in TYPES},
+    **{f"tau_rec_{t}": f"fatigue.{t}.recovery_time_constant_s" for t in TYPES},
+    "tau_rec": "fatigue.recovery_time_constant_s",
+    "fatigue_scale": "fatigue.scale",
 }
+#: The muscle-level fatigue parameters: their ranges (not in neuromech.parameters.SCHEMA; the
+#: identified muscle is written with the per-type values they give).
+MUSCLE_FATIGUE = {
+    "fatigue.recovery_time_constant_s": SCHEMA["fatigue.S.recovery_time_constant_s"],
+    "fatigue.scale": Field(float, 0.0, 1e4, lo_open=True, doc="factor on every type's fatigue_per_discharge"),
+}
+FATIGUE = tuple(n for n in PARAMETERS if PARAMETERS[n].startswith("fatigue."))
 #: Parameters that only act through an FES input.
 FES_ONLY = ("c1", "c2", "c3") + tuple(f"frac_{t}" for t in TYPES)
 #: A pair more correlated than this is flagged; beyond CORR_UNIDENTIFIABLE (or in a direction of
@@ -136,11 +152,16 @@ def resolve_names(names) -> list[tuple[str, str]]:
     return out
 
 
+def _field(key: str) -> Field:
+    """The range of a parameter (schema, or :data:`MUSCLE_FATIGUE`)."""
+    return MUSCLE_FATIGUE[key] if key in MUSCLE_FATIGUE else SCHEMA[key]
+
+
 def default_bounds(short: str, start: float) -> tuple[float, float]:
     """Default search interval: [start/10, start*10] for positive parameters (c3: start +- 1),
     fractions [0, 1], intersected with the parameter's schema range."""
     key = PARAMETERS[short]
-    fld = SCHEMA[key]
+    fld = _field(key)
     if short.startswith("frac_"):
         lo, hi = 0.0, 1.0
     elif short == "c3":
@@ -171,10 +192,16 @@ class _Problem:
     channel_x: np.ndarray         # (n_ch,) intensity (mA) or pulse width (us) of each train (FES)
     x_max: float
     group_share: np.ndarray       # (n_g,) fibre share of each group (spike trains)
+    group_type: np.ndarray        # (n_g,) type index (0..3) of each group
+    segments: bool = False        # FES with fatigue: groups (intensity level, type), constant weights
     warnings: list = field(default_factory=list)
 
 
 def _fes_problem(stim: Stimulation, params: Parameters, step_s: float, n_steps: int) -> _Problem:
+    """One group per type; with fatigue on and trains of several intensities, one group per
+    (intensity level s, type): the units recruited at level s and not below it fire in every train
+    of intensity >= level s, and only those, so they share a calcium and a fatigue history (exact,
+    whatever the order of the intensities), and the group's share is constant."""
     s = params["stimulation"]
     if stim.intensity_mA is not None:
         x, x_max = stim.intensity_mA, s["i_max_mA"]
@@ -186,20 +213,29 @@ def _fes_problem(stim: Stimulation, params: Parameters, step_s: float, n_steps: 
     # decreases within 0.5 s of the previous pulse
     d = np.diff(x)
     close = np.diff(t) < 0.5
-    if np.any((d < 0) & close):
+    segments = fat.enabled(params) and values.size > 1
+    if segments:
+        warn = None
+    elif np.any((d < 0) & close):
         j = int(np.argmax((d < 0) & close)) + 1
         warn = f"intensity decreases at t = {t[j]:.4g} s within 0.5 s of the previous pulse: lumping approximate"
     else:
         warn = None
-    cts = [0, 1, 2, 3]
-    ub, au = sg.calcium_step_averages([t] * 4, cts, params, step_s, n_steps)
-    # the train of the latest pulse arrived (with the calcium delay) before each step's end
-    t_end = (np.arange(n_steps) + 1) * step_s
-    last = np.searchsorted(t + params["calcium"]["tau_D_s"], t_end, side="right") - 1
-    sel = np.zeros((values.size, n_steps))
-    cols = np.arange(n_steps)
-    sel[chan[np.maximum(last, 0)], cols] = 1.0
-    prob = _Problem("fes", n_steps, step_s, ub, au, sel, values, float(x_max), np.empty(0))
+    if segments:
+        cts = np.tile(np.arange(4), values.size)
+        trains = [t[chan >= lev] for lev in range(values.size) for _ in range(4)]
+        ub, au = sg.calcium_step_averages(trains, cts, params, step_s, n_steps)
+        sel = np.ones((1, n_steps))
+    else:
+        cts = np.arange(4)
+        ub, au = sg.calcium_step_averages([t] * 4, cts, params, step_s, n_steps)
+        # the train of the latest pulse arrived (with the calcium delay) before each step's end
+        t_end = (np.arange(n_steps) + 1) * step_s
+        last = np.searchsorted(t + params["calcium"]["tau_D_s"], t_end, side="right") - 1
+        sel = np.zeros((values.size, n_steps))
+        cols = np.arange(n_steps)
+        sel[chan[np.maximum(last, 0)], cols] = 1.0
+    prob = _Problem("fes", n_steps, step_s, ub, au, sel, values, float(x_max), np.empty(0), cts, segments)
     if warn:
         prob.warnings.append(warn)
     return prob
@@ -212,7 +248,8 @@ def _spike_problem(spikes: SpikeTrains, muscle: nm.Muscle, params: Parameters, s
     g = build_groups(muscle, spikes, lump=True)
     trains = [g.spikes.unit(i) for i in range(g.n)]
     ub, au = sg.calcium_step_averages(trains, g.type_index, params, step_s, n_steps)
-    return _Problem("spikes", n_steps, step_s, ub, au, np.ones((1, n_steps)), np.empty(0), 1.0, g.weight), g.type_index
+    return (_Problem("spikes", n_steps, step_s, ub, au, np.ones((1, n_steps)), np.empty(0), 1.0, g.weight,
+                     np.asarray(g.type_index, int)), g.type_index)
 
 
 class LumpedModel:
@@ -224,6 +261,7 @@ class LumpedModel:
         self.names = names
         self.sw = sw or sg.switches(muscle.F_max_N)
         self.n_g = problem.ub.shape[0]
+        self.fatigue = fat.enabled(params)
 
     def _symbolic_params(self, theta: ca.SX) -> dict:
         """Dotted key -> value (SX for identified ones, float otherwise)."""
@@ -231,6 +269,7 @@ class LumpedModel:
         flat = self.params.flat()
         for key in PARAMETERS.values():
             vals[key] = flat.get(key)
+        vals["fatigue.scale"] = 1.0
         for j, (_, key) in enumerate(self.names):
             vals[key] = theta[j]
         # type fractions: the identified ones free, the others rescaled to keep the sum 1
@@ -278,7 +317,25 @@ class LumpedModel:
                 mem = recruitment_membership(alpha, m, width)
             mem = mem if isinstance(mem, ca.SX) else ca.DM(np.asarray(mem, float).ravel())
             rows.append(ca.horzcat(*[ca.dot(share * mem, T[t]) for t in range(4)]))
+        if self.prob.segments:   # level s: recruited at s, not at s - 1 (recruitment grows with x)
+            return ca.horzcat(*[rows[0]] + [rows[j] - rows[j - 1] for j in range(1, len(rows))])
         return ca.vertcat(*rows)
+
+    def fatigue_vector(self, vals: dict):
+        """[a (n_g); b (n_g)]: ``fatigue.TYPE_PARAMS`` of each group's type, by
+        :func:`neuromech.fatigue.type_constants` (F2) on the parameter set with the identified values
+        in place (symbolic); empty with fatigue off."""
+        if not self.fatigue:
+            return ca.DM.zeros(0, 1)
+        data = {sec: dict(self.params[sec]) for sec in ("calcium", "fatigue")}
+        for t in TYPES:
+            f = data["fatigue"][t] = dict(self.params["fatigue"][t])
+            f["fatigue_per_discharge"] = vals[f"fatigue.{t}.fatigue_per_discharge"] * vals["fatigue.scale"]
+            tau_all = vals.get("fatigue.recovery_time_constant_s")
+            f["recovery_time_constant_s"] = tau_all if tau_all is not None else vals[f"fatigue.{t}.recovery_time_constant_s"]
+        tc = fat.type_constants(data)   # (4, 2), objects: numbers or SX
+        g = self.prob.group_type
+        return ca.vertcat(*[tc[ti, 0] for ti in g], *[tc[ti, 1] for ti in g])
 
     def mp_vector(self, vals: dict, dt: float):
         d = {
@@ -306,45 +363,60 @@ class _Simulator:
         prob = model.prob
         p = len(model.names)
         n_g, n_ch = model.n_g, prob.select.shape[0]
+        fatigue = model.fatigue
         theta = ca.SX.sym("theta", p)
         vals = model._symbolic_params(theta)
         W = ca.SX(model.weights(vals))
         mpv = ca.SX(model.mp_vector(vals, prob.step_s))
-        self.theta_fun = ca.Function("theta_terms", [theta], [W, mpv, ca.jacobian(ca.vec(W), theta),
-                                                              ca.jacobian(mpv, theta)])
-        step = sg.step_function(n_g, model.sw)
+        fab = ca.SX(model.fatigue_vector(vals))          # [a; b] per group, or empty
+        n_f = fab.shape[0]
+        self.theta_fun = ca.Function("theta_terms", [theta], [W, mpv, fab, ca.jacobian(ca.vec(W), theta),
+                                                              ca.jacobian(mpv, theta), ca.jacobian(fab, theta)])
+        step = sg.step_function(n_g, model.sw, fatigue=fatigue)
         nd = 2 * n_g + n_ch
-        n_x = 5 + 2 * n_g
+        n_x = 5 + (3 if fatigue else 2) * n_g
         x0 = ca.SX.sym("x", n_x)
         dat = ca.SX.sym("d", nd, chunk)
         Wp = ca.SX.sym("W", n_ch, n_g)
         mpp = ca.SX.sym("mp", len(MUSCLE_PARAMS))
+        fp = ca.SX.sym("fab", n_f)
         ik, iF = MUSCLE_PARAMS.index("k_max"), MUSCLE_PARAMS.index("F_max")
+        if fatigue:   # the groups' eq-5 constants, for the release q of (F1)
+            cts = cal.calcium_types(model.params)
+            U_r = ca.DM([cts[ti].U_r for ti in prob.group_type])
+            R = ca.DM([cts[ti].R for ti in prob.group_type])
         x = x0
         outs = []
         for m in range(chunk):
             d = dat[:, m]
             share = ca.mtimes(d[2 * n_g:].T, Wp).T   # (n_g,) this step's shares
-            o = step(x[:5], x[5:5 + n_g], x[5 + n_g:], d[:n_g], d[n_g:2 * n_g], mpp[ik] * share, mpp[iF] * share,
-                     0.0, mpp)
-            x = ca.vertcat(o[0], o[1], o[2])
+            args = [x[:5], x[5:5 + n_g], x[5 + n_g:5 + 2 * n_g], d[:n_g], d[n_g:2 * n_g], mpp[ik] * share,
+                    mpp[iF] * share, 0.0, mpp]
+            if fatigue:
+                o = step(*args, x[5 + 2 * n_g:], U_r, R, fp[:n_g], fp[n_g:])
+                x = ca.vertcat(o[0], o[1], o[2], o[4])
+            else:
+                o = step(*args)
+                x = ca.vertcat(o[0], o[1], o[2])
             if (m + 1) % out_every == 0:
                 outs.append(ca.vertcat(x[4], x[2]))
         Y = ca.horzcat(*outs)                       # (2, chunk / out_every): F_c, F_e
-        self.f = ca.Function("chunk", [x0, ca.vec(dat), Wp, mpp], [x, Y])
+        self.f = ca.Function("chunk", [x0, ca.vec(dat), Wp, mpp, fp], [x, Y])
         S = ca.SX.sym("S", n_x, p)
         dW = ca.SX.sym("dW", n_ch * n_g, p)
         dmp = ca.SX.sym("dmp", len(MUSCLE_PARAMS), p)
-        args = ca.vertcat(x0, ca.vec(Wp), mpp)
-        V = ca.vertcat(S, dW, dmp)
+        dfp = ca.SX.sym("dfab", n_f, p)
+        args = ca.vertcat(x0, ca.vec(Wp), mpp, fp)
+        V = ca.vertcat(S, dW, dmp, dfp)
         outv = ca.vertcat(x, ca.vec(Y))
         dout = ca.jtimes(outv, args, V)
-        self.fs = ca.Function("chunk_sens", [x0, S, ca.vec(dat), Wp, dW, mpp, dmp],
+        self.fs = ca.Function("chunk_sens", [x0, S, ca.vec(dat), Wp, dW, mpp, dmp, fp, dfp],
                               [x, dout[:n_x, :], Y, dout[n_x:, :]])
         D = np.vstack([prob.ub, prob.au, prob.select])
         n_chunks = prob.n_steps // chunk
         self.D = [D[:, c * chunk:(c + 1) * chunk].ravel(order="F") for c in range(n_chunks)]
-        self.x_rest = sg.rest_state(model.params, n_g)
+        # rest, and a fresh muscle (f = 0: the record starts unfatigued)
+        self.x_rest = np.concatenate([sg.rest_state(model.params, n_g), np.zeros(n_g if fatigue else 0)])
         self.p, self.n_x, self.n_out = p, n_x, chunk // out_every
         self._ieps = MUSCLE_PARAMS.index("eps0")
 
@@ -361,22 +433,22 @@ class _Simulator:
 
     def outputs(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """(F_c, F_e) at the output samples (N)."""
-        W, mp, _, _ = self.theta_fun(theta)
+        W, mp, fab, _, _, _ = self.theta_fun(theta)
         x = self._start(mp)
         Ys = []
         for d in self.D:
-            x, Y = self.f(x, d, W, mp)
+            x, Y = self.f(x, d, W, mp, fab)
             Ys.append(np.asarray(Y))
         Y = np.hstack(Ys)
         return Y[0], Y[1]
 
     def outputs_and_jacobian(self, theta) -> tuple[np.ndarray, np.ndarray]:
         """(F_c, F_e) (2, T) and their derivatives (2, T, p)."""
-        W, mp, dW, dmp = self.theta_fun(theta)
+        W, mp, fab, dW, dmp, dfab = self.theta_fun(theta)
         x, S = self._start(mp, dmp)
         Ys, dYs = [], []
         for d in self.D:
-            x, S, Y, dY = self.fs(x, S, d, W, dW, mp, dmp)
+            x, S, Y, dY = self.fs(x, S, d, W, dW, mp, dmp, fab, dfab)
             Ys.append(np.asarray(Y))
             dYs.append(np.asarray(dY).reshape(self.n_out, 2, self.p).transpose(1, 0, 2))  # vec(Y): [Fc, Fe] per sample
         return np.hstack(Ys), np.concatenate(dYs, axis=1)
@@ -420,6 +492,8 @@ class Identification:
             lines.append(f"FLAG {n} ended on its bound {self.bounds[n]}: widen the bounds or fix it")
         if self.unidentifiable:
             lines.append("not identifiable from this record: " + ", ".join(self.unidentifiable))
+        if "interval" in self.info:
+            lines.append(self.info["interval"])
         if self.nrmse > POOR_FIT:
             lines.append(f"POOR FIT: NRMSE {100 * self.nrmse:.1f} % > {100 * POOR_FIT:.0f} %: the model does not "
                          "explain this record (force unit? known input? muscle?); the intervals mean nothing")
@@ -436,6 +510,8 @@ class Identification:
                         f"[{self.ci_low[n]:.6g}, {self.ci_high[n]:.6g}])")
         for a, b, c in self.flagged_pairs:
             head.append(f"# flagged: |corr({a}, {b})| = {abs(c):.3f}")
+        if "interval" in self.info:
+            head.append(f"# {self.info['interval']}")
         data = {k: v for k, v in self.params.items() if k != "description"}
         body = dump_parameters({"description": f"identified from {self.info.get('source', 'a record')}", **data})
         atomic_write_text(path, "\n".join(head) + "\n" + body)
@@ -494,6 +570,29 @@ def _check_input(inp, muscle: nm.Muscle, force: ForceRecording, params: Paramete
                          "an input within the force record")
 
 
+def _check_fatigue_names(shorts: list, params: Parameters) -> None:
+    """Fatigue parameters need the fatigue on (refused, not switched on: the other parameters'
+    meaning would change with it); a muscle-level one and a per-type one of the same kind overlap."""
+    asked = [s for s in shorts if s in FATIGUE]
+    if asked and not fat.enabled(params):
+        raise InputError("params", f"{asked[0]} is a fatigue parameter but the muscle has fatigue.enabled = false",
+                         "fatigue.enabled = true in the muscle ([fatigue] enabled = true), or no fatigue parameter")
+    for whole, part in (("tau_rec", "tau_rec_"), ("fatigue_scale", "kappa_")):
+        both = [s for s in shorts if s.startswith(part)]
+        if whole in shorts and both:
+            raise InputError("params", f"{whole} (all types) together with {both[0]}: the same parameter twice",
+                             f"either {whole} or per-type {part}TYPE")
+
+
+def _muscle_fatigue_start(key: str, params: Parameters) -> float:
+    """Start of a muscle-level fatigue parameter: scale 1; tau_rec the types' geometric mean (their
+    common value in the presets)."""
+    if key == "fatigue.scale":
+        return 1.0
+    taus = [params["fatigue"][t]["recovery_time_constant_s"] for t in TYPES]
+    return float(np.exp(np.mean(np.log(taus))))
+
+
 def _short_divisor(total_s: float, at_most_s: float) -> float:
     """The largest step <= at_most_s that is a whole number of 0.1 ms (the spike-train inputs' grid,
     ``surrogate.FINE_DT_S``) and divides total_s; else total_s / ceil(total_s / at_most_s)."""
@@ -508,7 +607,7 @@ def _short_divisor(total_s: float, at_most_s: float) -> float:
 def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,
              bounds: dict | None = None, start: dict | None = None, multistart: int = 0, seed: int = 0,
              step_s: float | None = None, output_dt_s: float = DEFAULT_OUTPUT_DT_S, observe: str = "F_c",
-             ipopt: dict | None = None) -> Identification:
+             ipopt: dict | None = None, step_check: bool | None = None) -> Identification:
     """Identify the parameters ``names`` (short names of :data:`PARAMETERS` or dotted keys) from
     ``force`` (unit N, time from the input's clock origin) driven by ``inp`` (a
     :class:`neuromech.Stimulation` or the pool's :class:`neuromech.SpikeTrains`).
@@ -517,9 +616,51 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     :func:`default_bounds`); ``multistart``: extra starts drawn (seeded) inside the bounds, the
     best fit is kept. ``observe``: the muscle force ``"F_c"`` or the tendon force ``"F_e"``;
     ``step_s``: integration step (default :data:`DEFAULT_STEP_S`, :data:`DEFAULT_STEP_F_E_S` for
-    F_e). Returns an :class:`Identification`; raises InputError before any solve on bad input,
-    SolverError when no start converges.
+    F_e). ``step_check`` (default: on when a fatigue parameter is identified): fit again at half
+    the step from the estimate, report that fit, and widen every interval by the step's bias bound
+    ``|theta(h) - theta(h/2)|`` (:data:`STEP_CHECK_NOTE`). Returns an :class:`Identification`;
+    raises InputError before any solve on bad input, SolverError when no start converges.
     """
+    shorts = [s for s, _ in resolve_names(names)]
+    if step_check is None:
+        step_check = any(s in FATIGUE for s in shorts)
+    if not isinstance(step_check, (bool, np.bool_)):
+        raise InputError("step_check", f"{step_check!r}", "true or false")
+    kw = dict(muscle=muscle, multistart=multistart, seed=seed, output_dt_s=output_dt_s, observe=observe, ipopt=ipopt)
+    coarse = _identify_once(force, params, inp, names, bounds=bounds, start=start, step_s=step_s, **kw)
+    if not step_check:
+        return coarse
+    h = coarse.info["step_s"]
+    # about half the step (a whole number of the 0.1 ms calcium grid dividing output_dt_s), from the
+    # estimate, same bounds
+    h2 = _short_divisor(output_dt_s, h / 2)
+    if not h2 < h * (1 - 1e-9):
+        coarse.info["interval"] = GN_NOTE + f" (no step check: the step {h:g} s cannot be halved)"
+        return coarse
+    fine = _identify_once(force, params, inp, coarse.names, bounds=coarse.bounds, start=coarse.estimate,
+                          step_s=h2, **{**kw, "multistart": 0})
+    for n in fine.names:
+        d = abs(coarse.estimate[n] - fine.estimate[n])
+        fine.ci_low[n] -= d
+        fine.ci_high[n] += d
+    fine.info.update(step_check={"coarse_step_s": h, "coarse_estimate": dict(coarse.estimate),
+                                 "bias_bound": {n: abs(coarse.estimate[n] - fine.estimate[n]) for n in fine.names}},
+                     wall_s=coarse.info["wall_s"] + fine.info["wall_s"], interval=STEP_CHECK_NOTE)
+    return fine
+
+
+#: What the intervals are with the step check.
+STEP_CHECK_NOTE = ("95 % interval = Student-t Gauss-Newton interval at step h/2 widened on each side by "
+                   "|theta(h) - theta(h/2)|, a bound on the step's bias when it falls at least as fast as h")
+#: What the intervals are without it.
+GN_NOTE = "95 % interval = Student-t Gauss-Newton (linearised) interval, independent residuals assumed"
+
+
+def _identify_once(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,
+                   bounds: dict | None = None, start: dict | None = None, multistart: int = 0, seed: int = 0,
+                   step_s: float | None = None, output_dt_s: float = DEFAULT_OUTPUT_DT_S, observe: str = "F_c",
+                   ipopt: dict | None = None) -> Identification:
+    """One identification at one step (:func:`identify`)."""
     t_wall = time.perf_counter()
     check_types(force, params, muscle)
     if force.unit != "N":
@@ -533,6 +674,7 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     if sum(s.startswith("frac_") for s in shorts) > 3:
         raise InputError("params", "all four type fractions: they sum to 1, so the fourth follows from the others",
                          "at most three of " + ", ".join(f"frac_{t}" for t in TYPES))
+    _check_fatigue_names(shorts, params)
     if not (finite_real(step_s) and step_s > 0):
         raise InputError("step_s", f"{step_s!r}", "> 0 s")
     if not (finite_real(output_dt_s) and output_dt_s > 0):
@@ -553,9 +695,9 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     x0, lo, hi = [], [], []
     bnd = {}
     for s, key in resolved:
-        v0 = start.get(s, flat[key])
+        v0 = start.get(s, flat[key] if key in flat else _muscle_fatigue_start(key, params))
         try:
-            v0 = float(SCHEMA[key].check(key, v0))
+            v0 = float(_field(key).check(key, v0))
         except InputError as e:
             raise InputError(f"start.{s}", str(e)) from None
         b = (bounds or {}).get(s)
@@ -563,7 +705,7 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
             b = default_bounds(s, v0)
         else:   # a user's bounds lie inside the parameter's range
             try:
-                b = tuple(SCHEMA[key].check(key, float(x)) for x in b)
+                b = tuple(_field(key).check(key, float(x)) for x in b)
             except InputError as e:   # (an InputError is a ValueError: this one first)
                 raise InputError(f"bounds.{s}", str(e)) from None
             except (TypeError, ValueError):
@@ -577,6 +719,11 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
         if not b[0] <= v0 <= b[1]:
             raise InputError(f"bounds.{s}", f"[{b[0]:g}, {b[1]:g}] excludes the start value {v0:g}",
                              "bounds containing the start value")
+        if s == "fatigue_scale":   # every type's kappa * scale stays a fraction (<= 1)
+            k_top = max(params["fatigue"][t]["fatigue_per_discharge"] for t in TYPES)
+            if b[1] * k_top > 1.0:
+                raise InputError(f"bounds.{s}", f"upper {b[1]:g} makes the largest fatigue_per_discharge "
+                                 f"{b[1] * k_top:g} > 1", f"<= {1.0 / k_top:g}")
         x0.append(v0)
         lo.append(b[0])
         hi.append(b[1])
@@ -717,7 +864,15 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     # (IPOPT stops a little inside an active bound: within 0.1 % of the bound range counts)
     at_bound = [s for s, v, lo_, hi_ in zip(shorts, theta, lo, hi) if min(v - lo_, hi_ - v) <= AT_BOUND * (hi_ - lo_)]
     weak |= set(at_bound) | {s for s, v, e in zip(shorts, theta, se) if e > abs(v) or not e > 0}
-    changes = {key: float(v) for (s, key), v in zip(resolved, theta) if not s.startswith("frac_")}
+    changes = {key: float(v) for (s, key), v in zip(resolved, theta)
+               if not s.startswith("frac_") and key not in MUSCLE_FATIGUE}
+    for (s, key), v in zip(resolved, theta):   # the muscle-level fatigue parameters: per type
+        for t in TYPES:
+            if s == "fatigue_scale":
+                k = f"fatigue.{t}.fatigue_per_discharge"
+                changes[k] = float(v) * flat[k]
+            elif s == "tau_rec":
+                changes[f"fatigue.{t}.recovery_time_constant_s"] = float(v)
     if any(s.startswith("frac_") for s in shorts):  # all four fractions at once, so that they sum to 1
         vals = {key: float(v) for (_, key), v in zip(resolved, theta)}
         f0 = {t: flat[f"anatomy.type_fractions.{t}"] for t in TYPES}
@@ -733,7 +888,7 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
             "dof": dof, "residual_sd": float(np.sqrt(s2)), "step_s": step_s, "output_dt_s": output_dt_s,
             "kind": kind, "n_groups": model.n_g, "wall_s": time.perf_counter() - t_wall,
             "warnings": prob.warnings, "failed_starts": len(errors), "source": force.source or "a record",
-            "at_bound": at_bound}
+            "at_bound": at_bound, "interval": GN_NOTE}
     return Identification(
         shorts, [k for _, k in resolved], est, {s: float(v) for s, v in zip(shorts, x0)}, bnd,
         {s: float(v) for s, v in zip(shorts, se)},

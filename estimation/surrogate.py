@@ -49,6 +49,7 @@ from scipy.signal import lfilter
 
 import neuromech as nm
 from neuromech import calcium as cal
+from neuromech import fatigue as fat
 from neuromech import mechanics as mech
 from neuromech import scheme
 from neuromech.parameters import Parameters
@@ -308,20 +309,32 @@ def muscle_parameter_vector(params: Parameters, muscle: nm.Muscle, dt_s: float) 
     return v
 
 
-def group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw: mech.Switches):
+def group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw: mech.Switches, fatigue=None):
     """(k, F) of every group after one step (SX expressions), the strain frozen at ``mid``
     (``scheme.MID``: eps, eps_dot, f_l, |eps_dot| at mid-step): eq 23
     (:func:`neuromech.mechanics.unit_linear_form`) advanced by its exact solution with the
-    coefficients frozen over the step (``scheme.unit_exact_step``, as ``scheme.group_step_function``)."""
+    coefficients frozen over the step (``scheme.unit_exact_step``, as ``scheme.group_step_function``).
+
+    ``fatigue``: None, or ``(f, U_r, R, a, b)`` per group (:mod:`neuromech.fatigue`): the groups
+    also carry their fatigue state f, as ``scheme.group_step_function(fatigue=True)`` does: (F1)
+    advanced by ``fatigue.step`` with the release ``fatigue.release_drive`` of the step's mean
+    calcium ``u`` (here exact, from the fine calcium), the capacity ``fatigue.capacity`` at
+    mid-step on the groups' k_max and F_max (F3). Returns (k1, F1) or (k1, F1, f1)."""
     mp, dt = scheme._mp_from(mpv)
     m = dict(zip(scheme.MID, ca.vertsplit(mid)))
+    if fatigue is not None:
+        f0, U_r, R, a, b = fatigue
+        phi1 = lambda x: scheme._phi_exact(x)[0]   # noqa: E731  the scheme's phi_1 (exp_mode "exact")
+        f1, _ = fat.step(f0, fat.release_drive(u, U_r, R), a, b, dt, phi1)
+        cap = fat.capacity(0.5 * (f0 + f1))      # mid-step, as the scheme's group step
+        kmax, Fmax = cap * kmax, cap * Fmax
     r_u, r_v, s_k, s_F, c = mech.unit_linear_form(u, au, F, m["fl"], m["eps_dot"], m["abs_eps_dot"],
                                                   kmax, Fmax, mp, sw)
     k1, F1, _ = scheme.unit_exact_step(k, F, r_u + r_v, s_k, s_F, c, dt)
-    return k1, F1
+    return (k1, F1) if fatigue is None else (k1, F1, f1)
 
 
-def step_function(n_groups: int, sw: mech.Switches) -> ca.Function:
+def step_function(n_groups: int, sw: mech.Switches, fatigue: bool = False) -> ca.Function:
     """One step of the lumped model: muscle state (``scheme.MUSCLE_STATE``), per group k and F.
 
     Inputs: ``mus`` (5), ``k``, ``F`` (n), ``u`` (n, the decay calcium of eq 23, 1/s), ``au``
@@ -330,6 +343,9 @@ def step_function(n_groups: int, sw: mech.Switches) -> ca.Function:
     to F_c), ``mp`` (``scheme.MUSCLE_PARAMS``, dt included). The muscle half steps are the
     scheme's (:func:`neuromech.scheme.muscle_pre_function` / ``muscle_post_function``); the groups
     follow :func:`group_update`. Outputs ``mus1``, ``k1``, ``F1`` and ``mid`` (``scheme.MID``).
+    ``fatigue=True``: extra inputs ``f`` (n, fatigue states), ``U_r``, ``R`` (n, the groups' eq-5
+    constants) and ``fat_a``, ``fat_b`` (n, ``fatigue.TYPE_PARAMS`` of each group's type), extra
+    output ``f1``.
     """
     n = n_groups
     mus = ca.SX.sym("mus", len(scheme.MUSCLE_STATE))
@@ -339,11 +355,19 @@ def step_function(n_groups: int, sw: mech.Switches) -> ca.Function:
     F_ext = ca.SX.sym("F_ext")
     mpv = ca.SX.sym("mp", len(scheme.MUSCLE_PARAMS))
     mid = scheme.muscle_pre_function(sw)(mus, mpv)
-    k1, F1 = group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw)
+    ins = [mus, k, F, u, au, kmax, Fmax, F_ext, mpv]
+    names_in = ["mus", "k", "F", "u", "au", "k_max", "F_max", "F_ext", "mp"]
+    if fatigue:
+        fs = [ca.SX.sym(nm_, n) for nm_ in ("f", "U_r", "R") + fat.TYPE_PARAMS]
+        k1, F1, f1 = group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw, fatigue=fs)
+        ins, names_in = ins + fs, names_in + ["f", "U_r", "R", *fat.TYPE_PARAMS]
+    else:
+        k1, F1 = group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw)
     mus1 = scheme.muscle_post_function()(mus, mid, ca.sum1(F1) + F_ext, mpv)
-    return ca.Function("lumped_step", [mus, k, F, u, au, kmax, Fmax, F_ext, mpv], [mus1, k1, F1, mid],
-                       ["mus", "k", "F", "u", "au", "k_max", "F_max", "F_ext", "mp"],
-                       ["mus1", "k1", "F1", "mid"])
+    outs, names_out = [mus1, k1, F1, mid], ["mus1", "k1", "F1", "mid"]
+    if fatigue:
+        outs, names_out = outs + [f1], names_out + ["f1"]
+    return ca.Function("lumped_step", ins, outs, names_in, names_out)
 
 
 def known_force_function(n: int, sw: mech.Switches) -> ca.Function:
