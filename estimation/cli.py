@@ -7,7 +7,7 @@
     neuromech identify RECORDING --muscle CONFIG --params F_max,c1,c2,c3 -o identified.toml
         [--bounds F_max=100:5000,c1=0.5:2] [--start F_max=800] [--multistart N] [--seed S]
         [--step 0.002] [--output-dt 0.01] [--observe F_c|F_e] [--column NAME] [--csv table.csv]
-        [--plot fig.png]
+        [--plot fig.png] [--no-step-check]
     neuromech calibrate-thresholds --muscle CONFIG --target TA|GM|thresholds.csv -o calibrated.toml
         [--bounds LO:HI] [--plot fig.png]
 
@@ -20,7 +20,10 @@ arbitrary; ``--unit`` overrides; with more columns, ``--column`` names the force
 MVC in the record's unit) or ``--plateau-percent`` (the task's nominal plateau level, e.g. 35 for
 TA_35). ``--known`` (a ``.mat`` FORCE only): the decomposed units are placed in the pool by the
 drive at their first discharge and only the drive to the other units is estimated.
-``identify`` needs the force in N.
+``identify`` needs the force in N. Fatigue parameters (``kappa_FF``, ``tau_rec``, ``fatigue_scale``...,
+:data:`estimation.identify.PARAMETERS`) need ``[fatigue] enabled = true`` in CONFIG; their fit is
+repeated at half the step and the intervals widened by the step's bias bound unless
+``--no-step-check``.
 
 CONFIG (``--muscle``): a neuromech simulation config (``preset = ...`` or ``preset_file = ...``
 plus optional ``[parameters]`` overrides; for ``identify`` its ``[input]`` is the known input:
@@ -284,7 +287,8 @@ def _cmd_identify(args) -> int:
     start = _parse_assignments(args.start, "--start")
     idn = identify(rec, params, inp, [s for s, _ in names], muscle=muscle, bounds=bounds or None,
                    start=start or None, multistart=args.multistart, seed=args.seed, step_s=args.step,
-                   output_dt_s=args.output_dt, observe=args.observe)
+                   output_dt_s=args.output_dt, observe=args.observe,
+                   step_check=False if args.no_step_check else None)
     idn.to_toml(out)
     if csv:
         idn.to_csv(csv)
@@ -315,6 +319,9 @@ def register_identify(subparsers) -> None:
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"),
                    help="unit of the force (default: from the column name, *_N newtons, *_percent or *mvc* %% MVC, else arbitrary; a .mat: arbitrary)")
     s.add_argument("--column", metavar="NAME", help="force column of a CSV with more columns (default: force_N)")
+    s.add_argument("--no-step-check", action="store_true",
+                   help="with fatigue parameters: skip the refit at half the step (intervals then Gauss-Newton only, "
+                        "without the step's bias bound; default: checked)")
     s.add_argument("--csv", metavar="table.csv", help="also write the estimates as CSV")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
     s.set_defaults(func=_cmd_identify)

@@ -33,6 +33,18 @@ matrix ``C J^T J C`` (C = diag(theta)) whose eigenvalue is below :data:`EIG_FLAG
 are reported as not identifiable from this record.
 The intervals assume independent residuals; on real data (model error, correlated residuals)
 they are too narrow.
+
+Fatigue (``fatigue.enabled = true``, :mod:`neuromech.fatigue`): every group also carries its
+fatigue state f, from fresh (f = 0) at the record's start, advanced by ``fatigue.step`` on the
+release of the step's exact mean calcium, its capacity on the group's k_max and F_max at mid-step
+(as ``scheme.group_step_function(fatigue=True)``), its constants ``fatigue.type_constants`` of the
+identified values. FES with several intensities is then lumped per (intensity level, type), exact.
+Identifiable: per-type ``kappa_T`` (``fatigue.T.fatigue_per_discharge``), ``tau_rec_T``, and at
+muscle level ``tau_rec`` (every type's recovery time constant) and ``fatigue_scale`` (a factor on
+every kappa); asked for with fatigue off they are refused. The fatigue parameters feel the 2 ms
+step's small force error (biases of 0.2-4 %, beyond their standard errors), so with any of them
+the fit is repeated at half the step and the intervals widened by ``|theta(h) - theta(h/2)|``
+(``step_check``; docs/estimation.md, "Fatigue parameters").
 """
 from __future__ import annotations
 
@@ -481,10 +493,11 @@ class Identification:
     info: dict = field(default_factory=dict)
 
     def summary(self) -> str:
-        lines = [f"{'param':<10} {'estimate':>12} {'se':>10} {'95 % interval':>27} {'start':>12}"]
+        lines = [f"{'param':<13} {'estimate':>12} {'se':>10} {'95 % interval':>27} {'start':>12}"]
         for n in self.names:
-            lines.append(f"{n:<10} {self.estimate[n]:>12.6g} {self.se[n]:>10.3g} "
-                         f"[{self.ci_low[n]:>11.6g}, {self.ci_high[n]:>11.6g}] {self.start[n]:>12.6g}")
+            lines.append(f"{n:<13} {self.estimate[n]:>12.6g} {self.se[n]:>10.3g} "
+                         f"[{self.ci_low[n]:>11.6g}, {self.ci_high[n]:>11.6g}] {self.start[n]:>12.6g}"
+                         + ("  (not identifiable: no interval)" if n in self.unidentifiable else ""))
         lines.append(f"fit NRMSE (eq 29): {100 * self.nrmse:.3f} %; scaled Fisher condition {self.fisher_condition:.3g}")
         for a, b, c in self.flagged_pairs:
             lines.append(f"FLAG strongly correlated: |corr({a}, {b})| = {abs(c):.4f} > {CORR_FLAG}")
@@ -639,12 +652,14 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
         return coarse
     fine = _identify_once(force, params, inp, coarse.names, bounds=coarse.bounds, start=coarse.estimate,
                           step_s=h2, **{**kw, "multistart": 0})
+    bias = {n: abs(coarse.estimate[n] - fine.estimate[n]) for n in fine.names}
+    gn = {n: (fine.ci_low[n], fine.ci_high[n]) for n in fine.names}
     for n in fine.names:
-        d = abs(coarse.estimate[n] - fine.estimate[n])
-        fine.ci_low[n] -= d
-        fine.ci_high[n] += d
+        fine.ci_low[n] -= bias[n]
+        fine.ci_high[n] += bias[n]
     fine.info.update(step_check={"coarse_step_s": h, "coarse_estimate": dict(coarse.estimate),
-                                 "bias_bound": {n: abs(coarse.estimate[n] - fine.estimate[n]) for n in fine.names}},
+                                 "coarse_ci": {n: (coarse.ci_low[n], coarse.ci_high[n]) for n in coarse.names},
+                                 "gauss_newton_ci": gn, "bias_bound": bias},
                      wall_s=coarse.info["wall_s"] + fine.info["wall_s"], interval=STEP_CHECK_NOTE)
     return fine
 
