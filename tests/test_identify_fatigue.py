@@ -181,3 +181,12 @@ def test_identify_cli_fatigue(tmp_path, capsys):
     assert main(["identify", str(force), "--muscle", str(cfg), "--params", "kappa_FF", "-o", str(out2)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "fatigue.enabled = false" in err[0] and not out2.exists()
+
+
+def test_failed_fatigue_solve_reports_ipopts_status():
+    p, m = _muscle()
+    stim = _protocol(p, bouts=((0.0, 4),))
+    _, rec = _record(p, m, stim, 5.0)
+    with pytest.raises(nm.SolverError) as e:
+        est.identify(rec, p, stim, ["kappa_FF"], muscle=m, start={"kappa_FF": 0.04}, ipopt={"ipopt.max_iter": 1})
+    assert e.value.status == "Maximum_Iterations_Exceeded"
