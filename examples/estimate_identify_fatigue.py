@@ -51,6 +51,8 @@ FITS = {
 }
 cover = {k: {n: 0 for n in v} for k, v in FITS.items()}
 cover_gn = {k: {n: 0 for n in v} for k, v in FITS.items()}   # Gauss-Newton alone, at the 2 ms step
+stats = {k: {n: [] for n in v} for k, v in FITS.items()}      # (error, width, GN width at 2 ms), relative
+walls = {k: [] for k in FITS}
 for seed in range(args.seeds):
     rng = np.random.default_rng(seed)
     rec = est.ForceRecording(res.time_s, res.force_N + 0.01 * res.force_N.max() * rng.standard_normal(res.force_N.size), "N")
@@ -64,10 +66,12 @@ for seed in range(args.seeds):
             cover[label][n] += inside
             lo_gn, hi_gn = idn.info["step_check"]["coarse_ci"][n]
             cover_gn[label][n] += lo_gn <= v <= hi_gn
+            stats[label][n].append((idn.estimate[n] / v - 1, (idn.ci_high[n] - idn.ci_low[n]) / v, (hi_gn - lo_gn) / v))
             if seed == 0:
                 print(f"{n:<14} {v:>10.4g} {idn.estimate[n]:>10.4g} {100 * (idn.estimate[n] / v - 1):>+7.2f}% "
                       f"[{idn.ci_low[n]:>10.4g}, {idn.ci_high[n]:>10.4g}] {100 * (idn.ci_high[n] - idn.ci_low[n]) / v:>6.2f}% "
                       f"{'yes' if inside else 'NO'}")
+        walls[label].append(idn.info["wall_s"])
         if seed == 0:
             if idn.unidentifiable:
                 print("not identifiable:", ", ".join(idn.unidentifiable))
@@ -85,3 +89,11 @@ if args.seeds > 1:
     print("Gauss-Newton intervals alone at the 2 ms step (no step check), for comparison:")
     for label, v in cover_gn.items():
         print(f"  {label}: " + ", ".join(f"{n} {c}/{args.seeds}" for n, c in v.items()))
+    print("per parameter over the seeds: mean error, RMS error, mean interval width (relative to the truth); "
+          "the 2 ms Gauss-Newton width; median wall per fit")
+    for label, v in stats.items():
+        for n, rows in v.items():
+            e, w, wg = np.array(rows).T
+            print(f"  {label:<13} {n:<14} mean {100 * e.mean():+6.2f} %  RMS {100 * np.sqrt((e ** 2).mean()):5.2f} %  "
+                  f"width {100 * w.mean():6.2f} %  (GN 2 ms {100 * wg.mean():6.2f} %)")
+        print(f"  {label:<13} wall median {np.median(walls[label]):.1f} s")
