@@ -326,7 +326,7 @@ def group_update(k, F, u, au, kmax, Fmax, mid, mpv, sw: mech.Switches, fatigue=N
         f0, U_r, R, a, b = fatigue
         phi1 = lambda x: scheme._phi_exact(x)[0]   # noqa: E731  the scheme's phi_1 (exp_mode "exact")
         f1, _ = fat.step(f0, fat.release_drive(u, U_r, R), a, b, dt, phi1)
-        cap = fat.capacity(0.5 * (f0 + f1))      # mid-step, as the scheme's group step
+        cap = fat.step_capacity(f0, f1)          # mid-step, as the scheme's group step
         kmax, Fmax = cap * kmax, cap * Fmax
     r_u, r_v, s_k, s_F, c = mech.unit_linear_form(u, au, F, m["fl"], m["eps_dot"], m["abs_eps_dot"],
                                                   kmax, Fmax, mp, sw)

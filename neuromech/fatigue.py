@@ -136,6 +136,12 @@ def capacity(f):
     return 1.0 - f
 
 
+def step_capacity(f0, f1):
+    """The capacity (F3) a step from f0 to f1 applies: at mid-step, (1 - (f0 + f1) / 2), which keeps
+    the scheme's step symmetric (the kernel's group step and the estimators' lumped model)."""
+    return capacity(0.5 * (f0 + f1))
+
+
 def rhs(f, q, a, b):
     """df/dt of (F1), 1/s (the reference for the step's tests)."""
     return a * q * (1.0 - f) - b * f

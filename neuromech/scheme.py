@@ -213,7 +213,7 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
         # step). x_f = (a q + b) dt is not checked here: simulate bounds it beforehand
         # (fatigue.max_step_x, FATIGUE_X_MAX)
         f1, _ = fat.step(f0, 0.5 * (u0 + u1) - g["U_r"], g["fat_a"] * dt / g["R"], g["fat_b"] * dt, 1.0, phi1)
-        w_cap = w * fat.capacity(0.5 * (f0 + f1))                    # mid-step: symmetric
+        w_cap = w * fat.step_capacity(f0, f1)
         k_max_i, F_max_i = w_cap * mpd["k_max"], w_cap * mpd["F_max"]
     r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
                                                    m["abs_eps_dot"], k_max_i, F_max_i, mp, sw)
