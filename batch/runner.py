@@ -324,6 +324,22 @@ def _run_pending(study, store, pending, need_base, done, stats, workers, conn, c
                     cluster.close()
 
 
+def _sensitivity_sidecar(store, cols) -> None:
+    from neuromech.provenance import columns, write_sidecar
+
+    info = {"output": ("", "the output analysed (a column of results.csv)"),
+            "parameter": ("", "the sampled parameter (a column of results.csv)"),
+            "S1": ("1", "first-order Sobol index (SALib)"), "S1_conf": ("1", "95 % confidence half-width of S1"),
+            "ST": ("1", "total-order Sobol index (SALib)"), "ST_conf": ("1", "95 % confidence half-width of ST"),
+            "mu": ("output's unit per unit of the parameter's range", "Morris mean elementary effect"),
+            "mu_star": ("output's unit per unit of the parameter's range", "Morris mean absolute elementary effect"),
+            "sigma": ("output's unit per unit of the parameter's range", "Morris standard deviation of the effects"),
+            "mu_star_conf": ("output's unit per unit of the parameter's range", "95 % confidence half-width of mu_star")}
+    st = store.study
+    write_sidecar(store.root / "sensitivity.csv", columns(cols, info), parameters=st.base.params,
+                  inputs={"STUDY": st.source}, extra={"study": {"hash": st.hash, "kind": st.kind}})
+
+
 def _floats(rows, header, name) -> np.ndarray:
     j = header.index(name)
     return np.array([float(r[j]) if r[j] else math.nan for r in rows])
@@ -369,6 +385,7 @@ def _finish(study: Study, store, rows: list[list[str]]) -> dict:
         text = ",".join(cols) + "\n" + "".join(
             ",".join(r[c] if c in ("output", "parameter") else fmt(r[c]) for c in cols) + "\n" for r in idx_rows)
         atomic_write_text(store.root / "sensitivity.csv", text)
+        _sensitivity_sidecar(store, cols)
         if idx_rows:
             sensitivity_figure(study.kind, idx_rows, store.root / "sensitivity.png", title)
         summary["sensitivity"] = {"method": study.kind, "skipped": skipped,

@@ -6,6 +6,10 @@ Layout of ``DIR`` (``-o DIR``)::
     design.csv          sample_id and parameter values of every sample, before any simulation
     parts/part-NNNNNNN.csv   one file per finished chunk (its rows), NNNNNNN = its first sample id
     results.csv         the tidy table, one row per finished sample, sorted by sample_id
+    *.json beside each CSV but the parts (results.json, design.json, baseline.json, sensitivity.json,
+                        series/sample-NNNNNNN.json): its JSON sidecar (neuromech.provenance: version,
+                        command line, the study file and its sha256, the date, each column's unit
+                        and meaning); the parts are the store's own files, described by results.json
     results.parquet     the same table (only if pyarrow is installed)
     baseline.csv        the base config's outputs (sample_id -1)
     series/sample-NNNNNNN.csv   time series of a sample, when the study asks for them
@@ -122,11 +126,13 @@ class Store:
                 cols = list(rec["series"])
                 data = [rec["series"][c] for c in cols]
                 body = "\n".join(",".join(repr(float(x)) for x in row) for row in zip(*data))
-                atomic_write_text(self.series_dir / f"sample-{rec['sample_id']:07d}.csv",
-                                  ",".join(cols) + "\n" + body + "\n")
+                path = self.series_dir / f"sample-{rec['sample_id']:07d}.csv"
+                atomic_write_text(path, ",".join(cols) + "\n" + body + "\n")
+                self.write_sidecar(path, cols, sample_id=rec["sample_id"])
         base = [r for r in records if r["sample_id"] < 0]
         if base:
             atomic_write_text(self.root / "baseline.csv", _csv_text(self.header, [self.row(base[0])]))
+            self.write_sidecar(self.root / "baseline.csv", self.header, extra={"table": "the base config's outputs"})
         if ok:
             first = min(r["sample_id"] for r in ok)
             path = self.parts / f"{PART_PREFIX}{first:07d}.csv"
@@ -159,6 +165,8 @@ class Store:
         """Rebuild results.csv (and results.parquet) from the parts, atomically."""
         rows = self.merged_rows()
         atomic_write_text(self.root / "results.csv", _csv_text(self.header, rows))
+        self.write_sidecar(self.root / "results.csv", self.header,
+                           extra={"table": "one row per finished sample, sorted by sample_id", "n_rows": len(rows)})
         if parquet:
             self._parquet(rows)
         return rows
@@ -182,6 +190,39 @@ class Store:
         table = pa.table(cols)
         atomic_write(self.root / "results.parquet", lambda tmp: pq.write_table(table, tmp), suffix=".parquet")
         return True
+
+    # -- sidecars ------------------------------------------------------------------------------
+    def column_info(self, header: list[str]) -> list[dict]:
+        """Name, unit and meaning of each column of a table of this study."""
+        from neuromech.parameters import SCHEMA
+        from neuromech.provenance import columns, unit_from_name
+
+        from .outputs import OUTPUTS
+
+        extra = {}
+        for c in header:
+            key = c[len("effective."):] if c.startswith("effective.") else c
+            if key in SCHEMA:
+                what = SCHEMA[key].doc or key
+                extra[c] = (unit_from_name(key), ("as used, after normalisation: " if c != key else
+                                                  "sampled parameter: ") + what)
+            elif c in OUTPUTS:
+                extra[c] = (unit_from_name(c), OUTPUTS[c][1])
+        return columns(header, extra)
+
+    def write_sidecar(self, csv_path: Path, header: list[str], sample_id: int | None = None,
+                      extra: dict | None = None) -> None:
+        """The JSON sidecar of a table of this folder (:func:`neuromech.provenance.write_sidecar`):
+        the study's file and hash, the base parameters (and ``sample_id``'s overrides)."""
+        from neuromech.provenance import write_sidecar
+
+        st = self.study
+        info = {"study": {"hash": st.hash, "kind": st.kind, "model": st.model, "n_samples": st.n_samples,
+                          "description": st.description}}
+        if sample_id is not None:
+            info["sample"] = {"sample_id": sample_id, "overrides": st.overrides(sample_id)}
+        write_sidecar(csv_path, self.column_info(header), parameters=st.base.params,
+                      inputs={"STUDY": st.source}, extra={**info, **(extra or {})})
 
     # -- json --------------------------------------------------------------------------------
     def write_json(self, name: str, data) -> None:
@@ -258,6 +299,7 @@ def open_store(out_dir: str | os.PathLike, study, resume: bool) -> Store:
             design_header = ["sample_id"] + study.parameter_columns
             atomic_write_text(root / "design.csv", _csv_text(
                 design_header, [[str(i)] + [fmt(v) for v in study.parameter_values(i)] for i in range(n)]))
+            store.write_sidecar(root / "design.csv", design_header, extra={"table": "every sample's parameters"})
     except BaseException:
         store.unlock()
         raise

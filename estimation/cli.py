@@ -37,8 +37,10 @@ a distribution: a literature one (``TA``, ``GM``: Caillet et al. 2022) or a CSV
 ``estimate-drive`` (and ``calibrate-subject``) say on stderr what they are doing (stage, iteration,
 fit NRMSE) once they have run for 2 s, at most a line a second; ``--quiet`` silences that.
 
-Output: ``drive.csv`` (columns of :attr:`estimation.DriveEstimate.COLUMNS`, forces in the unit
-estimated in, a ``#`` header line), ``identified.toml`` (a parameter file for
+Output: ``drive.csv`` (columns :attr:`estimation.DriveEstimate.column_names`: one header line, the
+forces' unit in their names, ``force_observed_N`` or ``force_observed_mvc_percent``) and its sidecar
+``drive.json`` (the fit's NRMSE and weight, the inputs with their SHA-256, each column's unit; see
+:mod:`neuromech.provenance`), ``identified.toml`` (a parameter file for
 ``preset_file = "identified.toml"``, the estimates and intervals in ``#`` comments). All written
 atomically; bad input is a one-line error (exit 2) before any solve, a failed solve exits 1 with
 IPOPT's status.
@@ -106,6 +108,20 @@ def _distinct(paths: dict, record: str | None, muscle: str, record_label: str = 
     if Path(muscle).is_file():   # a config's files (a parameter file names none)
         inputs.update(config_input_files(muscle))
     check_distinct_outputs(paths, inputs)
+
+
+def _inputs(record: str | None, muscle: str, record_label: str = "FORCE/RECORDING") -> dict:
+    """The input files of a command (for the CSV sidecars: path and SHA-256 of each): the record,
+    the --muscle file and the files a config names (a preset name is no file: skipped)."""
+    from neuromech.config import config_input_files
+
+    files = {record_label: record, "--muscle": muscle}
+    if Path(muscle).is_file():
+        try:
+            files.update(config_input_files(muscle))
+        except InputError:   # a parameter file, not a config
+            pass
+    return files
 
 
 def _parse_window(text: str | None):
@@ -188,9 +204,10 @@ def _cmd_drive(args) -> int:
         known = dr.place_known_units(rec.spikes, est.time_s, est.drive_percent, params)
         prog.stage("with the decomposed units placed")
         est = dr.estimate_drive(rec, params, weight=weight, known=known, progress=prog, **kw)
-    est.to_csv(out)
+    prov = dict(parameters=params, inputs=_inputs(args.force, args.muscle, "FORCE"))
+    est.to_csv(out, **prov)
     if rates:
-        est.rates_to_csv(rates)
+        est.rates_to_csv(rates, **prov)
     if plot:
         est.plot(plot, title=Path(args.force).name)
     print(f"{PROG}: drive from {Path(args.force).name}: {est.time_s.size} knots, peak drive "
@@ -203,7 +220,7 @@ def register_drive(subparsers) -> None:
     s = subparsers.add_parser("estimate-drive", help="estimate the neural drive from a force record",
                               description="Estimate the excitatory drive E(t) (%% of the maximal drive, the "
                                           "paper's %% MVC of eq 1-2) and every unit's firing rate from FORCE "
-                                          "for the muscle of CONFIG; write drive.csv (a # comment line first).")
+                                          "for the muscle of CONFIG; write drive.csv (one header line) and its sidecar drive.json.")
     s.add_argument("force", metavar="FORCE", help="force record: CSV time_s,<force> or decomposed .mat")
     s.add_argument("--muscle", required=True, metavar="CONFIG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="drive.csv")
@@ -287,7 +304,7 @@ def _cmd_identify(args) -> int:
                    output_dt_s=args.output_dt, observe=args.observe)
     idn.to_toml(out)
     if csv:
-        idn.to_csv(csv)
+        idn.to_csv(csv, parameters=idn.params, inputs=_inputs(args.recording, args.muscle, "RECORDING"))
     if plot:
         idn.plot(plot, title=Path(args.recording).name)
     print(idn.summary(), file=sys.stderr)

@@ -390,21 +390,79 @@ class DriveEstimate:
         """E(t) as a :class:`neuromech.Drive` (to simulate the exact model with it); time from 0."""
         return nm.Drive(self.time_s - self.time_s[0], np.clip(self.drive_percent, 0.0, 100.0))
 
-    def to_csv(self, path) -> None:
-        """Knot-grid columns :attr:`COLUMNS` (forces in :attr:`force_unit`), atomically. The first
-        line is a ``#`` comment (NRMSE, weight): read with ``numpy.genfromtxt(..., delimiter=",",
-        names=True, skip_header=1)`` or ``pandas.read_csv(..., comment="#")``."""
+    def _force_suffix(self) -> str:
+        return {"N": "_N", "mvc_percent": "_mvc_percent"}.get(self.force_unit, f"_{self.force_unit}")
+
+    @property
+    def column_names(self) -> tuple[str, ...]:
+        """The CSV's column names: :attr:`COLUMNS` with the forces' unit in their names
+        (``force_observed_N`` or ``force_observed_mvc_percent``, ...)."""
+        return tuple(c + self._force_suffix() if c.startswith("force_") else c for c in self.COLUMNS)
+
+    def column_info(self) -> list[dict]:
+        """Each CSV column's name, unit and meaning (:func:`neuromech.provenance.columns`)."""
+        from neuromech.provenance import columns
+
+        extra = {"time_s": ("s", "knot time of the piecewise-linear drive")}
+        if self.force_unit not in ("N", "mvc_percent"):    # the known names carry N or % MVC
+            extra[f"force_observed_{self.force_unit}"] = (self.force_unit, "the force record, low-passed, at the knots")
+            extra[f"force_fitted_{self.force_unit}"] = (self.force_unit, "the fitted model's force at the knots")
+        return columns(self.column_names, extra)
+
+    def to_dataframe(self):
+        """The knot-grid columns (:attr:`column_names`) as a pandas DataFrame (pandas imported here;
+        ``df.attrs["units"]``: each column's unit)."""
+        from neuromech.provenance import dataframe
+
+        return dataframe(dict(zip(self.column_names, (getattr(self, c) for c in self.COLUMNS))), self.column_info())
+
+    def rates_dataframe(self):
+        """Every unit's firing rate (Hz) at the knots: ``time_s, rate_unit_1_Hz, ...`` (pandas)."""
+        from neuromech.provenance import dataframe
+
+        names = self.rates_column_names()
+        return dataframe(dict(zip(names, [self.time_s, *self.rates_Hz])), self.rates_column_info())
+
+    def _sidecar_extra(self) -> dict:
+        return {"fit": {"force_unit": self.force_unit, "nrmse": self.nrmse, "weight": self.weight,
+                        "known_units": self.known_units, **{k: v for k, v in self.info.items() if k != "solves"}}}
+
+    def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """Knot-grid columns :attr:`column_names` (forces in :attr:`force_unit`, named in the
+        column), one header line, atomically; ``pandas.read_csv(path)`` reads it as it is. With
+        ``sidecar``, ``<stem>.json`` beside it: the fit's NRMSE, weight and force unit, each column's
+        unit and meaning, and :func:`neuromech.provenance.write_sidecar`'s ``provenance``."""
         arr = np.column_stack([getattr(self, c) for c in self.COLUMNS])
         body = "\n".join(",".join("%.8g" % v for v in row) for row in arr)
-        head = f"# drive estimate; force unit {self.force_unit}; NRMSE {100 * self.nrmse:.3f} %; weight {self.weight:g}\n"
-        atomic_write_text(path, head + ",".join(self.COLUMNS) + "\n" + body + "\n")
+        atomic_write_text(path, ",".join(self.column_names) + "\n" + body + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
 
-    def rates_to_csv(self, path) -> None:
-        """Every unit's firing rate (Hz) at the knots: columns time_s, unit_1 .. unit_N."""
-        N = self.rates_Hz.shape[0]
+            extra = {**self._sidecar_extra(), **(provenance.pop("extra", None) or {})}
+            write_sidecar(path, self.column_info(), extra=extra, **provenance)
+
+    def rates_column_names(self) -> list[str]:
+        return ["time_s"] + [f"rate_unit_{i + 1}_Hz" for i in range(self.rates_Hz.shape[0])]
+
+    def rates_column_info(self) -> list[dict]:
+        from neuromech.provenance import columns
+
+        names = self.rates_column_names()
+        return columns(names, {"time_s": ("s", "knot time of the piecewise-linear drive"),
+                               **{n: ("Hz", f"eq-2 firing rate of pool unit {n[10:-3]} under the estimated drive "
+                                             "(empty: a known unit)") for n in names[1:]}})
+
+    def rates_to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """Every unit's firing rate (Hz) at the knots: columns ``time_s, rate_unit_1_Hz`` ..
+        ``rate_unit_N_Hz`` (a known unit's cells empty), atomically, and its sidecar."""
         arr = np.column_stack([self.time_s, self.rates_Hz.T])
-        body = "\n".join(",".join("%.6g" % v for v in row) for row in arr)
-        atomic_write_text(path, "time_s," + ",".join(f"unit_{i + 1}" for i in range(N)) + "\n" + body + "\n")
+        body = "\n".join(",".join("" if np.isnan(v) else "%.6g" % v for v in row) for row in arr)
+        atomic_write_text(path, ",".join(self.rates_column_names()) + "\n" + body + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            extra = {**self._sidecar_extra(), **(provenance.pop("extra", None) or {})}
+            write_sidecar(path, self.rates_column_info(), extra=extra, **provenance)
 
     def plot(self, path=None, title: str | None = None):
         """Force (observed, fitted), drive with its band, and a raster of rates."""

@@ -79,6 +79,9 @@ PARAMETERS = {
 FES_ONLY = ("c1", "c2", "c3") + tuple(f"frac_{t}" for t in TYPES)
 #: A pair more correlated than this is flagged; beyond CORR_UNIDENTIFIABLE (or in a direction of
 #: the scaled Fisher matrix weaker than EIG_FLAG x its largest) its parameters are unidentifiable.
+#: What ``ci_low`` / ``ci_high`` are (said in the summary, the TOML comments and the CSV sidecar).
+INTERVAL = ("95 % Wald interval: estimate +- t(0.975, n - p) x se, se from the Gauss-Newton covariance "
+            "s^2 (J^T J)^-1 (residuals assumed independent; too narrow under model error or correlated residuals)")
 CORR_FLAG = 0.95
 CORR_UNIDENTIFIABLE = 0.999
 EIG_FLAG = 1e-8
@@ -413,6 +416,7 @@ class Identification:
         for n in self.names:
             lines.append(f"{n:<10} {self.estimate[n]:>12.6g} {self.se[n]:>10.3g} "
                          f"[{self.ci_low[n]:>11.6g}, {self.ci_high[n]:>11.6g}] {self.start[n]:>12.6g}")
+        lines.append(f"interval: {INTERVAL}")
         lines.append(f"fit NRMSE (eq 29): {100 * self.nrmse:.3f} %; scaled Fisher condition {self.fisher_condition:.3g}")
         for a, b, c in self.flagged_pairs:
             lines.append(f"FLAG strongly correlated: |corr({a}, {b})| = {abs(c):.4f} > {CORR_FLAG}")
@@ -429,6 +433,7 @@ class Identification:
         """The identified muscle as a parameter file in the preset layout (usable as
         ``preset_file`` by ``neuromech simulate``), with the estimates as comments; atomic."""
         head = ["# identified by neuromech identify (estimation package)",
+                f"# intervals: {INTERVAL}",
                 f"# fit NRMSE (eq 29) {100 * self.nrmse:.4f} %"
                 + (" -- POOR FIT: the model does not explain the record" if self.nrmse > POOR_FIT else "")]
         for n, k in zip(self.names, self.keys):
@@ -440,14 +445,60 @@ class Identification:
         body = dump_parameters({"description": f"identified from {self.info.get('source', 'a record')}", **data})
         atomic_write_text(path, "\n".join(head) + "\n" + body)
 
-    def to_csv(self, path) -> None:
-        """One row per parameter: name, key, estimate, se, ci_low, ci_high, start, lower, upper."""
-        rows = ["name,key,estimate,se,ci_low,ci_high,start,lower,upper"]
+    COLUMNS = ("name", "key", "unit", "estimate", "se", "ci_low", "ci_high", "start", "lower", "upper")
+
+    def column_info(self) -> list[dict]:
+        """Each CSV column's name, unit and meaning. The numbers of a row are in that row's
+        ``unit`` (the parameter's, from its key: ``mechanics.F_max_N`` -> N)."""
+        from neuromech.provenance import columns
+
+        row = "in the row's unit"
+        return columns(self.COLUMNS, {
+            "name": ("", "short name of the parameter (F_max, c1, ...)"),
+            "key": ("", "the parameter's dotted key in the preset layout"),
+            "unit": ("", "unit of the row's numbers (1: dimensionless)"),
+            "estimate": (row, "least-squares estimate"),
+            "se": (row, "standard error, s (J^T J)^-1/2 (Gauss-Newton, independent residuals)"),
+            "ci_low": (row, f"lower end of the {INTERVAL}"),
+            "ci_high": (row, f"upper end of the {INTERVAL}"),
+            "start": (row, "start value of the fit"),
+            "lower": (row, "lower search bound"),
+            "upper": (row, "upper search bound")})
+
+    def _rows(self) -> list[list]:
+        from neuromech.provenance import unit_from_name
+
+        rows = []
         for n, k in zip(self.names, self.keys):
             lo, hi = self.bounds[n]
-            rows.append(",".join([n, k] + ["%.10g" % v for v in (self.estimate[n], self.se[n], self.ci_low[n],
-                                                                   self.ci_high[n], self.start[n], lo, hi)]))
+            rows.append([n, k, unit_from_name(k), self.estimate[n], self.se[n], self.ci_low[n], self.ci_high[n],
+                         self.start[n], lo, hi])
+        return rows
+
+    def to_dataframe(self):
+        """One row per parameter, the columns of :attr:`COLUMNS` (pandas, imported here)."""
+        from neuromech.provenance import dataframe
+
+        rows = self._rows()
+        return dataframe({c: [r[j] for r in rows] for j, c in enumerate(self.COLUMNS)}, self.column_info())
+
+    def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """One row per parameter: name, key, unit, estimate, se, ci_low, ci_high, start, lower,
+        upper (numbers in the row's unit), atomically; with ``sidecar`` its ``<stem>.json`` (the
+        fit's NRMSE, the interval's meaning, the correlation matrix and flags)."""
+        rows = [",".join(self.COLUMNS)]
+        for r in self._rows():
+            rows.append(",".join(r[:3] + ["%.10g" % v for v in r[3:]]))
         atomic_write_text(path, "\n".join(rows) + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            extra = {"fit": {"nrmse": self.nrmse, "interval": INTERVAL, "correlation": self.correlation,
+                             "parameters": self.names, "flagged_pairs": self.flagged_pairs,
+                             "unidentifiable": self.unidentifiable, "fisher_condition": self.fisher_condition,
+                             **{k: v for k, v in self.info.items() if k != "warnings"}},
+                     **(provenance.pop("extra", None) or {})}
+            write_sidecar(path, self.column_info(), extra=extra, **provenance)
 
     def plot(self, path=None, title: str | None = None):
         import matplotlib

@@ -216,7 +216,11 @@ def _cmd_predict_force(args) -> int:
     _check_pool(params, rec)
     _warn_short(trains, args.recording)
     res, pool = predict_force(trains, params, duration)
-    res.to_csv(out)
+    from .cli import _inputs
+
+    res.to_csv(out, parameters=params, inputs=_inputs(args.recording, args.muscle, "REC.mat"),
+               extra={"calibrated_subject": cal is not None, "n_decomposed_units": int(pool.used.size),
+                      "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration})
     if plot:
         res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
     if cal is None:
@@ -256,7 +260,7 @@ def _cmd_validate_units(args) -> int:
     if args.plateau_percent is not None and not (np.isfinite(args.plateau_percent) and 0 < args.plateau_percent <= 100):
         raise InputError("--plateau-percent", f"{args.plateau_percent!r}", "(0, 100] % MVC")
     _check_subject(args.muscle)
-    _load_muscle(args.muscle)          # checked: the same --muscle as the other commands
+    params, _ = _load_muscle(args.muscle)   # checked: the same --muscle as the other commands
     rec = _recording(args.recording, need_force=not args.force)
     w0, w1 = _parse_window(args.window)
     if w0 not in (None, 0.0):
@@ -286,8 +290,20 @@ def _cmd_validate_units(args) -> int:
     for u, pred in zip(loo.unit, loo.predicted):
         for t in pred:
             ws.writerow((int(u), f"{t:.6f}"))
+    from neuromech.provenance import columns, write_sidecar
+
+    from .cli import _inputs
+
+    prov = dict(parameters=params,
+                inputs=_inputs(args.recording, args.muscle, "REC.mat") | ({"--force": args.force} if args.force else {}),
+                extra={"leave_one_out": loo.summary(), "window_s": [0.0, t1]})
     atomic_write_text(out, buf.getvalue())
+    write_sidecar(out, columns(LOO_COLUMNS, {"unit": ("1", "the left-out decomposed unit (file order, 1-based)")}),
+                  **prov)
     atomic_write_text(spikes_out, sb.getvalue())
+    write_sidecar(spikes_out, columns(("unit", "time_s"), {
+        "unit": ("1", "the left-out decomposed unit (file order, 1-based)"),
+        "time_s": ("s", "a discharge time predicted for it from the force and the other units")}), **prov)
     if plot:
         loo_plot(loo, plot, title=f"leave-one-out: {Path(args.recording).name}")
     s = loo.summary()

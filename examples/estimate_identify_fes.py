@@ -4,7 +4,9 @@
 
 The "recording" is the exact model (3250-unit quadriceps, Table 5) under the 8-train protocol
 (1.5 s at 20 Hz, 2 s rest, 0.4 ... 3.15 mA) with 2 % noise. The identification starts 10-20 %
-away, reports estimates, standard errors, 95 % intervals and correlations, writes
+away, reports estimates, standard errors, 95 % intervals (Wald: estimate +- t x se from the
+Gauss-Newton covariance, see estimation.identify.INTERVAL) and correlations, says for each parameter
+whether its interval covers the value the record was simulated with, writes
 identified.toml (a parameter file: `preset_file = "identified.toml"`), identification.csv and
 identification.png, and simulates the identified muscle with `neuromech simulate`.
 """
@@ -33,7 +35,15 @@ rec = est.ForceRecording(res.time_s, res.force_N + 0.02 * res.force_N.max() * rn
 idn = est.identify(rec, p, stim, ["F_max", "c1", "c2", "c3"], muscle=m,
                    start={"F_max": 800.0, "c1": 1.0, "c2": 7.0, "c3": 0.7}, multistart=1)
 print(idn.summary())
-print(f"wall {idn.info['wall_s']:.1f} s; truth F_max 1000, c1 1.15, c2 8.12, c3 0.75")
+print(f"wall {idn.info['wall_s']:.1f} s")
+# the noise is white (independent samples), the assumption the Wald interval rests on: each
+# interval should cover the value the record was made with (95 % of the time, over noise draws)
+print("truth (the record was simulated with it) and the 95 % Wald interval:")
+for name, key in zip(idn.names, idn.keys):
+    truth = p.get_dotted(key)
+    lo, hi = idn.ci_low[name], idn.ci_high[name]
+    print(f"  {name:<6} truth {truth:<8.6g} interval [{lo:.6g}, {hi:.6g}]: "
+          + ("covers it" if lo <= truth <= hi else "DOES NOT cover it"))
 idn.to_toml(out / "identified.toml")
 idn.to_csv(out / "identification.csv")
 idn.plot(out / "identification.png", title="8-train FES protocol")

@@ -146,6 +146,10 @@ def check_output(path: str | os.PathLike, option: str) -> Path:
     _check_resolvable(p, path, option, "a file path")
     if p.is_dir():
         raise InputError(option, f"{path}: is a directory", "a file path")
+    if p.suffix.lower() == ".csv" and len(os.fsencode(p.with_suffix(".json").name)) > 255 and "\0" not in str(path):
+        raise InputError(option, f"{str(p.name)[:60]}...: its sidecar {p.stem[:20]}....json would be a name of "
+                         f"{len(os.fsencode(p.with_suffix('.json').name))} bytes",
+                         "at most 254 bytes for a .csv name (the sidecar's .json is one byte longer)")
     if p.exists() and not p.is_file():
         if not os.access(p, os.W_OK):
             raise InputError(option, f"{path}: not writable", "a writable file")
@@ -194,8 +198,13 @@ def check_distinct_outputs(paths: dict, inputs: dict | None = None) -> None:
     """Refuse two outputs (``{option: path or None}``) that are the same file (one would replace the
     other), and an output that is one of the ``inputs`` (``{name: path or None}``; names that are
     not existing files, e.g. a preset name, are skipped): it would overwrite the input."""
+    from .provenance import has_sidecar, sidecar_path
+
     seen: dict[Path, str] = {}
     outs = [(opt, Path(path)) for opt, path in paths.items() if path is not None]
+    # a CSV's JSON sidecar (force.csv -> force.json) is an output too
+    outs += [(f"{opt} (its sidecar)", sidecar_path(p)) for opt, p in list(outs)
+             if p.suffix.lower() == ".csv" and has_sidecar(p)]
     for opt, path in outs:
         for prev, q in seen.items():
             if _same_file(path, prev):
@@ -258,6 +267,7 @@ def _cmd_simulate(args) -> int:
     # never overwrite an input: the config, its input files and parameter file (before any work)
     check_distinct_outputs({"-o": out, "--plot": plot, "--emgfile": emg},
                            {"CONFIG": args.config, **config_input_files(args.config, args.set or ())})
+    inputs = {"CONFIG": args.config, **config_input_files(args.config, args.set or ())}
     t0 = time.perf_counter()
     cfg = load_config(args.config, args.set or ())
     result = cfg.run(args.model)
@@ -270,7 +280,9 @@ def _cmd_simulate(args) -> int:
             result.plot(plot, title=f"{cfg.params.name}: {cfg.description}" if cfg.description else cfg.params.name)
             if not existed:
                 created.append(plot)
-        result.to_csv(out)  # atomic: a temporary file renamed over the target
+        # atomic: a temporary file renamed over the target; then its sidecar out.json
+        result.to_csv(out, parameters=cfg.params, inputs=inputs,
+                      extra={"preset": cfg.params.name, "description": cfg.description})
         if emg is not None:
             existed = emg.exists()
             _save_run_emgfile(emg, cfg, result)
@@ -437,6 +449,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     _NEW_FOLDERS.clear()
+    from .provenance import set_command_line
+
+    set_command_line([PROG, *argv])   # what every CSV's sidecar reports
     # the entry-point scan costs ~50 ms: skip it when a built-in command is asked for
     parser = build_parser(plugins=not (argv and argv[0] in BUILTIN_COMMANDS))
     try:

@@ -125,11 +125,33 @@ class Result:
     def to_array(self) -> np.ndarray:
         return np.column_stack([self.series[c] for c in self.columns])
 
-    def to_csv(self, path: str | os.PathLike) -> None:
-        """Write the columns with a header, atomically."""
+    def column_info(self) -> list[dict]:
+        """Each column's name, unit and meaning (:func:`neuromech.provenance.columns`)."""
+        from .provenance import columns
+
+        return columns(self.columns)
+
+    def to_dataframe(self):
+        """The columns (:attr:`columns`) as a pandas DataFrame (pandas: an optional dependency,
+        imported here); ``df.attrs["units"]`` maps each column to its unit."""
+        from .provenance import dataframe
+
+        return dataframe({c: self.series[c] for c in self.columns}, self.column_info())
+
+    def to_csv(self, path: str | os.PathLike, sidecar: bool = True, *, parameters=None,
+               inputs: dict | None = None, extra: dict | None = None) -> None:
+        """Write the columns with one header line (names with units), atomically; with
+        ``sidecar``, then ``<stem>.json`` beside it (:mod:`neuromech.provenance`: version, command
+        line, ``parameters``, the ``inputs`` files {name: path} with their SHA-256, the date, each
+        column's unit and meaning, this run's :attr:`info` and ``extra``)."""
         row = ",".join(["%.10g"] * len(self.columns))
         body = "\n".join(row % tuple(r) for r in self.to_array().tolist())  # 2x faster than savetxt
         atomic_write_text(path, ",".join(self.columns) + "\n" + body + "\n")
+        if sidecar:
+            from .provenance import write_sidecar
+
+            write_sidecar(path, self.column_info(), parameters=parameters, inputs=inputs,
+                          extra={"model": self.model, "run": self.info, **(extra or {})})
 
     def window(self, t0: float, t1: float) -> "Result":
         m = (self.time_s >= t0) & (self.time_s <= t1)

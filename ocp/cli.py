@@ -239,10 +239,11 @@ def run(args) -> int:
                            {"CONFIG": args.config, **design_inputs(raw, base)})
     design = build_design(raw, base)
     res = design.solve()  # SolverError -> exit 1, nothing written
+    prov = dict(parameters=design.params, inputs={"CONFIG": args.config, **design_inputs(raw, base)})
     try:
         res.plot(plot)
-        res.forces_to_csv(forces)
-        res.to_csv(out)
+        res.forces_to_csv(forces, **prov)
+        res.to_csv(out, **prov)
     except OSError as e:
         raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
     print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}"

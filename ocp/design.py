@@ -288,10 +288,33 @@ class Schedule:
             return Stimulation.from_pulses(self.time_s, intensity_mA=np.clip(self.intensity_mA, 0, None), params=params)
         return Stimulation.from_pulses(self.time_s, pulse_width_us=np.clip(self.pulse_width_us, 0, None), params=params)
 
-    def to_csv(self, path: str | os.PathLike) -> None:
+    COLUMNS = ("time_s", "intensity_mA", "pulse_width_us")
+
+    def column_info(self) -> list[dict]:
+        """Each column's name, unit and meaning (:func:`neuromech.provenance.columns`)."""
+        from neuromech.provenance import columns
+
+        return columns(self.COLUMNS, {"time_s": ("s", "time of the pulse")})
+
+    def to_dataframe(self):
+        """One row per pulse: ``time_s, intensity_mA, pulse_width_us`` (pandas, imported here)."""
+        from neuromech.provenance import dataframe
+
+        return dataframe({c: getattr(self, c) for c in self.COLUMNS}, self.column_info())
+
+    def to_csv(self, path: str | os.PathLike, sidecar: bool = True, **provenance) -> None:
+        """``time_s,intensity_mA,pulse_width_us``, one row per pulse, atomically; with ``sidecar``
+        its ``<stem>.json`` (:func:`neuromech.provenance.write_sidecar`'s keywords)."""
         rows = "\n".join(f"{t:.9g},{i:.9g},{w:.9g}" for t, i, w in
                          zip(self.time_s, self.intensity_mA, self.pulse_width_us))
-        atomic_write_text(path, "time_s,intensity_mA,pulse_width_us\n" + rows + "\n")
+        atomic_write_text(path, ",".join(self.COLUMNS) + "\n" + rows + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            extra = dict(provenance.pop("extra", None) or {})
+            extra.setdefault("n_pulses", self.n_pulses)
+            extra.setdefault("charge_nC", self.charge_nC)
+            write_sidecar(path, self.column_info(), extra=extra, **provenance)
 
     @classmethod
     def from_csv(cls, path: str | os.PathLike) -> "Schedule":
@@ -337,16 +360,49 @@ class DesignResult:
     exact: Result = field(repr=False, default=None)
     info: dict = field(default_factory=dict)
 
-    def to_csv(self, path: str | os.PathLike) -> None:
-        """The schedule: ``time_s,intensity_mA,pulse_width_us``."""
-        self.schedule.to_csv(path)
+    FORCE_COLUMNS = ("time_s", "target_N", "predicted_N", "exact_N")
 
-    def forces_to_csv(self, path: str | os.PathLike) -> None:
-        """``time_s,target_N,predicted_N,exact_N`` (target empty outside its time span)."""
-        lines = ["time_s,target_N,predicted_N,exact_N"]
+    def _design_info(self) -> dict:
+        return {"design": {"status": self.status, "iterations": self.iterations, "objective": self.objective,
+                           "terms": self.terms, "amplitude": self.amplitude, "quantity": self.quantity,
+                           "nrmse_predicted": self.nrmse_predicted, "nrmse_exact": self.nrmse_exact,
+                           "model_gap": self.model_gap, "max_force_N": self.max_force_N,
+                           "build_s": self.build_s, "solve_s": self.solve_s, "resimulate_s": self.resimulate_s}}
+
+    def to_csv(self, path: str | os.PathLike, sidecar: bool = True, **provenance) -> None:
+        """The schedule: ``time_s,intensity_mA,pulse_width_us`` (and its sidecar, with the design's
+        status and NRMSEs)."""
+        provenance["extra"] = {**self._design_info(), **(provenance.get("extra") or {})}
+        self.schedule.to_csv(path, sidecar, **provenance)
+
+    def forces_column_info(self) -> list[dict]:
+        from neuromech.provenance import columns
+
+        return columns(self.FORCE_COLUMNS, {"time_s": ("s", "time on the exact model's output grid")})
+
+    def forces_dataframe(self):
+        """``time_s, target_N, predicted_N, exact_N`` as a pandas DataFrame (target NaN outside its span)."""
+        from neuromech.provenance import dataframe
+
+        return dataframe({"time_s": self.time_s, "target_N": self.target_N, "predicted_N": self.predicted_N,
+                          "exact_N": self.exact_N}, self.forces_column_info())
+
+    def to_dataframe(self):
+        """The schedule, one row per pulse, as a pandas DataFrame (:meth:`forces_dataframe`: the forces)."""
+        return self.schedule.to_dataframe()
+
+    def forces_to_csv(self, path: str | os.PathLike, sidecar: bool = True, **provenance) -> None:
+        """``time_s,target_N,predicted_N,exact_N`` (target empty outside its time span), atomically;
+        with ``sidecar`` its ``<stem>.json``."""
+        lines = [",".join(self.FORCE_COLUMNS)]
         for t, a, b, c in zip(self.time_s, self.target_N, self.predicted_N, self.exact_N):
             lines.append(f"{t:.6g},{'' if np.isnan(a) else f'{a:.8g}'},{b:.8g},{c:.8g}")
         atomic_write_text(path, "\n".join(lines) + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            extra = {**self._design_info(), **(provenance.pop("extra", None) or {})}
+            write_sidecar(path, self.forces_column_info(), extra=extra, **provenance)
 
     def summary(self) -> str:
         s = self.schedule

@@ -621,7 +621,12 @@ def test_hill_step_stability_does_not_block_the_twitch_model(tmp_path, capsys):
 
 def test_long_file_names_up_to_the_file_system_limit(tmp_path, capsys):
     cfg = write(tmp_path, "c.toml", STIM)
-    name = "a" * 251 + ".csv"                                  # 255 bytes: allowed
+    name = "a" * 250 + ".csv"               # 254 bytes: allowed (its sidecar .json: 255 bytes)
     assert run(capsys, "simulate", cfg, "-o", tmp_path / name)[0] == 0 and (tmp_path / name).exists()
+    assert (tmp_path / ("a" * 250 + ".json")).exists()
+    assert_user_error(capsys, tmp_path / "x.csv", "at most 254 bytes for a .csv name", "simulate", cfg, "-o",
+                      tmp_path / ("a" * 251 + ".csv"))
+    png = "b" * 251 + ".png"                                   # 255 bytes: allowed for a figure
+    assert run(capsys, "simulate", cfg, "-o", tmp_path / "f.csv", "--plot", tmp_path / png)[0] == 0
     assert_user_error(capsys, tmp_path / "x.csv", "at most 255 bytes", "simulate", cfg, "-o",
                       tmp_path / ("a" * 252 + ".csv"))

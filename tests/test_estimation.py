@@ -166,11 +166,21 @@ def test_drive_outputs_written(tmp_path, planted):
     e.rates_to_csv(tmp_path / "r.csv")
     e.plot(tmp_path / "d.png")
     lines = (tmp_path / "d.csv").read_text().splitlines()
-    assert lines[1].split(",") == list(est.DriveEstimate.COLUMNS)
-    arr = np.loadtxt(tmp_path / "d.csv", delimiter=",", skiprows=2)
+    # one header line, the forces' unit in their names, no comment line
+    assert lines[0].split(",") == list(e.column_names) == [
+        "time_s", "drive_percent", "drive_lo_percent", "drive_hi_percent", "drive_sd_percent",
+        f"force_observed_{e.force_unit}", f"force_fitted_{e.force_unit}"]
+    assert not any(ln.startswith("#") for ln in lines)
+    arr = np.loadtxt(tmp_path / "d.csv", delimiter=",", skiprows=1)
     assert np.allclose(arr[:, 1], e.drive_percent, rtol=1e-6, atol=1e-6)
     assert (tmp_path / "d.png").stat().st_size > 1000
     assert np.loadtxt(tmp_path / "r.csv", delimiter=",", skiprows=1).shape == (e.time_s.size, 401)
+    assert (tmp_path / "r.csv").read_text().split("\n", 1)[0].split(",")[:3] == ["time_s", "rate_unit_1_Hz",
+                                                                                "rate_unit_2_Hz"]
+    df = e.to_dataframe()
+    assert list(df.columns) == list(e.column_names) and np.allclose(df["drive_percent"], e.drive_percent)
+    assert df.attrs["units"]["drive_percent"] == "%"
+    assert e.rates_dataframe().shape == (e.time_s.size, 401)
 
 
 def test_partial_observation_synthetic(tib, planted):
@@ -467,7 +477,7 @@ def test_cli_estimate_drive_and_errors(tmp_path, planted):
     csv.write_text("time_s,force_N\n" + "\n".join(f"{a:.6f},{b:.8g}" for a, b in zip(rec.time_s[m], rec.force[m])) + "\n")
     out = tmp_path / "drive.csv"
     assert cli_main(["estimate-drive", str(csv), "--muscle", "tibialis", "-o", str(out), "--bins", "6"]) == 0
-    arr = np.loadtxt(out, delimiter=",", skiprows=2)
+    arr = np.loadtxt(out, delimiter=",", skiprows=1)
     assert arr.shape[1] == len(est.DriveEstimate.COLUMNS) and arr[:, 1].max() > 10
     bad = tmp_path / "bad.csv"
     bad.write_text("time_s,force_N\n0,1\n0.001,2\n0.002,3\n0.0015,4\n0.003,5\n")

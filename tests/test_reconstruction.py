@@ -22,6 +22,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 import neuromech as nm
+from neuromech.result import HILL_COLUMNS
 from conftest import real_mat
 from neuromech import cli, metrics
 from neuromech import reconstruction as rc
@@ -596,6 +597,10 @@ def test_subject_file_loads_as_muscle_for_predict_force(calibrated, files, truth
     code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out)
     assert code == 0, err
     assert "not a calibrated subject file" not in err
+    from sidecar_check import check_csv
+
+    _, meta = check_csv(out, HILL_COLUMNS, {"force_N": "N"}, {"REC.mat": files["mat"], "--muscle": subj})
+    assert meta["calibrated_subject"] is True and meta["n_decomposed_units"] > 0
     _, data = read_csv(out)
     f_true = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
     # measured 1.3 % (the fit's own contraction: a check that the file carries the fit)
@@ -638,6 +643,13 @@ def test_validate_units_cli_on_the_synthetic_record(files, loo, tmp_path, capsys
     sh, sd = read_csv(spikes)
     assert sh == ["unit", "time_s"]
     assert set(sd[:, 0].astype(int)) <= set(range(1, N_DEC + 1))
+    # pandas reads both untouched; the sidecars name the inputs (with their SHA-256) and the units
+    from sidecar_check import check_csv
+
+    inputs = {"REC.mat": files["mat"], "--muscle": files["cfg"], "--force": files["force"]}
+    df, meta = check_csv(out, header, {"nrmse_percent": "%", "onset_error_s": "s"}, inputs)
+    assert meta["leave_one_out"]["n_units"] == N_DEC and len(df) == N_DEC
+    check_csv(spikes, ["unit", "time_s"], {"time_s": "s"}, inputs)
     assert "median" in err.strip().splitlines()[-1]
 
 
