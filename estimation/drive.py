@@ -483,7 +483,7 @@ class DriveEstimate:
         t = self.time_s
         ax[0].plot(t, self.force_observed, "k", lw=1.0, label="observed (low-passed)")
         ax[0].plot(t, self.force_fitted, "C3", lw=1.0, label=f"fitted (NRMSE {100 * self.nrmse:.2f} %)")
-        ax[0].set_ylabel(f"force ({self.force_unit})")
+        ax[0].set_ylabel(f"force ({'% MVC' if self.force_unit == 'mvc_percent' else self.force_unit})")
         ax[0].legend(fontsize=8)
         ax[1].fill_between(t, self.drive_lo_percent, self.drive_hi_percent, color="C0", alpha=0.3, label="95 % band")
         ax[1].plot(t, self.drive_percent, "C0", lw=1.2, label="E(t)")
@@ -494,9 +494,9 @@ class DriveEstimate:
                           cmap="viridis", interpolation="nearest")
         ax[2].set_ylabel("unit (size order)")
         ax[2].set_xlabel("time (s)")
-        fig.colorbar(im, cax=fig.add_subplot(gs[2, 1]), label="rate (Hz)")
-        if title:
-            ax[0].set_title(title)
+        fig.colorbar(im, cax=fig.add_subplot(gs[2, 1]), label="eq-2 firing rate (Hz)")
+        ax[0].set_title(title or "neural drive estimated from force")
+        ax[2].set_title("every unit's firing rate under E(t) (colour; blank: not recruited or known)", fontsize=8)
         return finish_figure(fig, path, dpi=110)
 
 

@@ -518,9 +518,8 @@ class Identification:
         ax[1].set_xticks(range(p), self.names, rotation=45, fontsize=8)
         ax[1].set_yticks(range(p), self.names, fontsize=8)
         ax[1].set_title("correlation", fontsize=9)
-        fig.colorbar(im, ax=ax[1], fraction=0.046)
-        if title:
-            ax[0].set_title(title)
+        fig.colorbar(im, ax=ax[1], fraction=0.046, label="correlation (1)")
+        ax[0].set_title(title or f"identification of {', '.join(self.names)}")
         return finish_figure(fig, path, dpi=110)
 
 

@@ -26,10 +26,11 @@ for j, (typ, ct) in enumerate(zip(nm.TYPES, calcium_types(p))):
     above_ms = 1e3 * 1e-5 * np.sum(u >= ct.U_c)
     print(f"{typ:2s}: peak {u.max():5.2f} umol/L at +{1e3 * (t[u.argmax()] - 0.5):5.2f} ms, "
           f"above U_c = {ct.U_c:g} for {above_ms:5.2f} ms")
-    ax.plot(t, u, color=f"C{j}", label=typ)
+    ax.plot(t, u, color=f"C{j}", label=f"type {typ}")
     ax.axhline(ct.U_c, color=f"C{j}", ls=":", lw=0.8)
 ax.set_xlabel("time (s)")
-ax.set_ylabel("u (umol/L)")
+ax.set_ylabel("calcium u (umol/L)")
+ax.set_title("Calcium after one action potential at 0.5 s (eq 5; dotted: each type's U_c)")
 ax.legend()
 fig.tight_layout()
 fig.savefig(out / "calcium_dynamics.png", dpi=120)

@@ -8,13 +8,10 @@ preset. Writes fes_protocol.png and fes_protocol.csv.
 import sys
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
-
 import neuromech as nm
 from neuromech.recruitment import recruitment_fraction
+from neuromech.result import finish_figure
+from neuromech.studies.fes_protocol import protocol_figure
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out")
 out.mkdir(parents=True, exist_ok=True)
@@ -27,19 +24,13 @@ trains = [nm.Train(onset_s=0.5 + 3.5 * j, duration_s=1.5, frequency_Hz=20.0, int
 stim = nm.Stimulation.from_trains(trains, p)
 res = nm.simulate(muscle, stim.spike_trains(muscle, p), p, duration_s=27.5)
 res.to_csv(out / "fes_protocol.csv")
-F_norm = res.force_N / res.force_N.max()
 s = p["stimulation"]
 
-fig, ax = plt.subplots(figsize=(12, 4))
-ax.plot(res.time_s, F_norm, "C3", lw=0.8)
 for tr in trains:
     seg = res.window(tr.onset_s + 0.5, tr.onset_s + tr.duration_s)       # the train's last second
     alpha = float(recruitment_fraction(tr.intensity_mA, s["i_max_mA"], s["c1"], s["c2"], s["c3"]))   # eq 4
     print(f"{tr.intensity_mA:4.2f} mA: alpha = {alpha:.3f}, plateau {seg.force_N.mean():6.1f} N "
           f"({seg.force_N.mean() / res.force_N.max():.3f} of max)")
-    ax.axvline(tr.onset_s, color="k", lw=0.5)
-    ax.axvline(tr.onset_s + tr.duration_s, color="k", lw=0.5)
-ax.set_xlabel("time (s)")
-ax.set_ylabel("force / max")
-fig.tight_layout()
-fig.savefig(out / "fes_protocol.png", dpi=120)
+# the study's figure (each train shaded and named in the legend)
+fig = protocol_figure(res, trains)
+finish_figure(fig, out / "fes_protocol.png")

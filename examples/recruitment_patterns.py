@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import neuromech as nm
+from neuromech.result import finish_figure
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out")
 out.mkdir(parents=True, exist_ok=True)
@@ -36,14 +37,17 @@ evoked = stim.spike_trains(muscle, p)
 fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharey=True)
 for ax, trains, title in ((axes[0], voluntary, "voluntary, 0 -> 30 % MVC"),
                           (axes[1], evoked, f"evoked, {i_mA:.2f} mA, 20 Hz")):
-    for i in range(muscle.n_units):
-        t = trains.unit(i)
-        ax.plot(t, np.full(t.size, i + 1), "|", ms=3, color=f"C{muscle.type_index[i]}")
+    for ti, typ in enumerate(("S", "FR", "FI", "FF")):
+        units = np.flatnonzero(muscle.type_index == ti)
+        t = np.concatenate([trains.unit(i) for i in units])
+        y = np.concatenate([np.full(trains.unit(i).size, i + 1) for i in units])
+        ax.plot(t, y, "|", ms=3, color=f"C{ti}", label=f"type-{typ} units")
     ax.set_title(title)
     ax.set_xlabel("time (s)")
-axes[0].set_ylabel("MU index (1 = smallest; colour = type S, FR, FI, FF)")
-fig.tight_layout()
-fig.savefig(out / "recruitment_rasters.png", dpi=120)
+    ax.legend(loc="upper left", fontsize=7, markerscale=2, title="each tick: one discharge", title_fontsize=7)
+axes[0].set_ylabel("MU index (1 = smallest)")
+fig.suptitle("Recruitment of a 100-unit muscle: voluntary (size principle) and evoked (largest first)")
+finish_figure(fig, out / "recruitment_rasters.png")
 
 for name, trains in (("voluntary", voluntary), ("evoked", evoked)):
     fired = trains.counts() > 0

@@ -22,7 +22,7 @@ levels = [float(x) for x in sys.argv[2:]] or [10.0 * k for k in range(1, 11)]
 
 p = nm.load_preset("fusion_M1")
 muscle = nm.Muscle.from_parameters(p)
-print("level  hill mean/std (N)  twitch mean/std (N)  k_c (N/mm)  strain   NRMSE(shape)")
+print("level  hill mean/std (N)  twitch mean/std (N)  k_c (N/m)  strain   NRMSE(shape)")
 for level in levels:
     drive = nm.Drive.ramp_plateau_ramp(level, 1.0, 3.0, 1.0, onset_s=0.5, rest_after_s=0.5)
     spikes = nm.voluntary_spike_trains(muscle, drive, p, drive.end_s, seed=0)
@@ -33,7 +33,7 @@ for level in levels:
     eps = plateau_stats(hill, 2.0, 4.5, "strain").mean
     shape_err = nrmse(normalise_by_max(tw.force_N), normalise_by_max(hill.force_N))   # eq 29, twitch = reference
     print(f"{level:5.0f}  {h.mean:7.2f} / {h.std:5.2f}    {w.mean:7.2f} / {w.std:5.2f}     "
-          f"{k / 1e3:7.2f}   {eps:.4f}   {100 * shape_err:5.2f} %")
+          f"{k:9.4g}   {eps:.4f}   {100 * shape_err:5.2f} %")
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(tw.time_s, tw.force_N, "C0", lw=0.8, label="twitch")
     ax.plot(hill.time_s, hill.force_N, "C3", lw=0.8, label="hill")

@@ -159,7 +159,8 @@ class Result:
         return Result(self.model, {k: v[m] for k, v in self.series.items()}, pu, dict(self.info))
 
     def plot(self, path: str | os.PathLike | None = None, title: str | None = None):
-        """Force (total and per type) and, for the hill model, stiffness, strain and states."""
+        """Force (total and per type, N) and, for the hill model, stiffness (N/m), strain and the
+        fibre states (fractions); ``title`` (default: the model and what is shown) on top."""
         import matplotlib
 
         if path is not None:
@@ -176,18 +177,18 @@ class Result:
         if self.model == "hill":
             ax.plot(t, self.series["tendon_force_N"], "0.5", lw=0.8, ls="--", label="tendon F_e")
         for typ in TYPES:
-            ax.plot(t, self.series[f"force_{typ}_N"], lw=0.8, label=typ)
+            ax.plot(t, self.series[f"force_{typ}_N"], lw=0.8, label=f"type {typ}")
         ax.set_ylabel("force (N)")
         ax.legend(fontsize=7, ncol=3)
         if self.model == "hill":
-            axes[1].plot(t, self.series["stiffness_N_per_m"] / 1e3, "C4")
-            axes[1].set_ylabel("k_c (N/mm)")
-            axes[2].plot(t, self.series["strain"], "C5")
-            axes[2].set_ylabel("strain eps_c")
+            axes[1].plot(t, self.series["stiffness_N_per_m"], "C4", label="muscle stiffness k_c")
+            axes[1].set_ylabel("k_c (N/m)")
+            axes[2].plot(t, self.series["strain"], "C5", label="muscle strain eps_c")
+            axes[2].set_ylabel("strain eps_c (1)")
             for c, lab in (("active_fraction", "active"), ("relaxing_fraction", "relaxing"),
                            ("relaxed_fraction", "relaxed")):
                 axes[3].plot(t, self.series[c], label=lab)
-            axes[3].set_ylabel("fibre fraction")
+            axes[3].set_ylabel("fibre fraction (1)")
             axes[3].legend(fontsize=7)
         if fatigue:
             for typ in TYPES:
@@ -196,6 +197,5 @@ class Result:
             axes[4].set_ylim(bottom=0.0)
             axes[4].legend(fontsize=7, ncol=4)
         axes[-1].set_xlabel("time (s)")
-        if title:
-            axes[0].set_title(title)
+        axes[0].set_title(title or f"{self.model} model: muscle force, total and per type")
         return finish_figure(fig, path, dpi=120)

@@ -68,6 +68,28 @@ def run_protocol(params: Parameters, trains: Sequence[Train], tail_s: float = TA
             "i_max_mA": s["i_max_mA"], "muscle": muscle}
 
 
+def protocol_figure(res, trains, title: str | None = None):
+    """Fig 15: the force (normalised by its peak, in N in the label) under the protocol, each train
+    shaded in its own colour and named in the legend (intensity, frequency, duration)."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(14, 4.4))
+    peak = float(res.force_N.max())
+    ax.plot(res.time_s, res.force_N / peak, "k", lw=0.7, label="muscle force F_c (hill model)")
+    cmap = plt.get_cmap("viridis")
+    for j, tr in enumerate(trains):
+        c = cmap(j / max(len(trains) - 1, 1))
+        ax.axvspan(tr.onset_s, tr.onset_s + tr.duration_s, color=c, alpha=0.25, lw=0,
+                   label=f"train {j + 1}: {tr.intensity_mA:g} mA, {tr.frequency_Hz:g} Hz, {tr.duration_s:g} s")
+        ax.text(tr.onset_s + 0.5 * tr.duration_s, 1.03, f"{j + 1}: {tr.intensity_mA:g} mA", ha="center", fontsize=7)
+    ax.set_ylim(-0.02, 1.1)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"force / peak force (peak {peak:.0f} N)")
+    ax.set_title(title or f"Fig 15: quadriceps under {len(trains)} stimulation trains (shaded, numbered; "
+                 "intensity in the legend)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    return fig
+
+
 def run(out_dir: str | os.PathLike) -> dict:
     """Run the study; writes ``fig15_protocol.png``, ``fig16_force_vs_intensity.png``, ``summary.json``."""
     clock = Stopwatch()
@@ -78,17 +100,7 @@ def run(out_dir: str | os.PathLike) -> dict:
     res, Fn, per = out["result"], out["normalised_force"], out["per_train"]
 
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(12, 4))
-    ax.plot(res.time_s, Fn, "C3", lw=0.8, label="simulated (hill model)")
-    for tr in trains:
-        for x in (tr.onset_s, tr.onset_s + tr.duration_s):
-            ax.axvline(x, color="k", lw=0.5)
-        ax.text(tr.onset_s + 0.5 * tr.duration_s, 1.03, f"{tr.intensity_mA:g} mA", ha="center", fontsize=7)
-    ax.set_ylim(-0.02, 1.1)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("force / max force")
-    ax.set_title("Fig 15: quadriceps, 8 trains of 1.5 s at 20 Hz (black lines: train boundaries)")
-    ax.legend(fontsize=8, loc="center left")
+    fig = protocol_figure(res, trains)
     figures = [save(fig, folder, "fig15_protocol.png")]
 
     I = np.array([d["intensity_mA"] for d in per])

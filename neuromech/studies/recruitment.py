@@ -75,13 +75,14 @@ def _raster(ax, spikes: SpikeTrains, muscle: Muscle, title: str) -> None:
         xs = [spikes.unit(i) for i in units]
         ys = [np.full(x.size, i + 1) for i, x in zip(units, xs)]
         if xs:
-            ax.plot(np.concatenate(xs), np.concatenate(ys), "|", ms=3, color=f"C{ti}", label=typ)
+            ax.plot(np.concatenate(xs), np.concatenate(ys), "|", ms=3, color=f"C{ti}",
+                    label=f"discharges of type-{typ} units")
     ax.set_ylim(0, muscle.n_units + 1)
     ax.set_xlim(0, DURATION_S)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("MU index (1 = smallest)")
     ax.set_title(title)
-    ax.legend(loc="upper left", fontsize=7, markerscale=2)
+    ax.legend(loc="upper left", fontsize=7, markerscale=2, title="each tick: one discharge", title_fontsize=7)
 
 
 def run(out_dir: str | os.PathLike) -> dict:
@@ -128,9 +129,13 @@ def run(out_dir: str | os.PathLike) -> dict:
     _raster(ax, vol, muscle, "Fig 2: voluntary recruitment, 0 -> 30 % MVC (0.5-1.0 s), 100 MUs")
     ax2 = ax.twinx()
     tt = np.linspace(0, DURATION_S, 201)
-    ax2.plot(tt, drive(tt), "k--", lw=1)
+    ax2.plot(tt, drive(tt), "k--", lw=1, label="drive E(t) (right axis)")
     ax2.set_ylabel("drive E(t) (% MVC)")
     ax2.set_ylim(0, 100)
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=7, markerscale=2, title="each tick: one discharge",
+              title_fontsize=7)
     figures = [save(fig, folder, "fig2_voluntary_raster.png")]
     fig, ax = plt.subplots(figsize=(8, 5))
     _raster(ax, ev, muscle, f"Fig 3: evoked recruitment, {i_mA:.3f} mA (alpha = {TARGET_ALPHA:g}), 20 Hz")

@@ -201,8 +201,8 @@ def _figures(plt, runs: dict, stats: dict, folder) -> list[str]:
     names.append(save(fig, folder, "fig13_mean_std.png"))
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    axes[0].plot(levels, col("hill_plateau_mean_stiffness_N_per_m") / 1e3, "o-C4")
-    axes[0].set_ylabel("plateau mean stiffness k_c (N/mm)")
+    axes[0].plot(levels, col("hill_plateau_mean_stiffness_N_per_m"), "o-C4")
+    axes[0].set_ylabel("plateau mean stiffness k_c (N/m)")
     axes[0].set_title("Fig 14a: stiffness")
     axes[1].plot(levels, 100 * col("hill_plateau_mean_strain"), "o-C5")
     axes[1].set_ylabel("plateau mean strain eps_c (%)")
