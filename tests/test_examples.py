@@ -1,0 +1,42 @@
+"""Examples whose output states a claim (issue 16, item 4e).
+
+examples/estimate_identify_fes.py identifies F_max, c1, c2, c3 from the 8-train protocol with 2 %
+white noise: its output says what the interval is (95 % Wald, from the Gauss-Newton covariance)
+and that each interval covers the value the record was simulated with. ~12 s.
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_identification_example_intervals_cover_the_truth(tmp_path):
+    import neuromech as nm
+
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "estimate_identify_fes.py"), str(tmp_path)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr
+    out = p.stdout
+    assert "interval: 95 % Wald interval: estimate +- t(0.975, n - p) x se" in out
+    truth = nm.load_preset("quadriceps")
+    rows = re.findall(r"^\s+(\w+)\s+truth (\S+)\s+interval \[(\S+), (\S+)\]: (.+)$", out, flags=re.M)
+    assert [r[0] for r in rows] == ["F_max", "c1", "c2", "c3"]
+    keys = {"F_max": "mechanics.F_max_N", "c1": "stimulation.c1", "c2": "stimulation.c2", "c3": "stimulation.c3"}
+    for name, t, lo, hi, verdict in rows:
+        assert float(t) == truth.get_dotted(keys[name])
+        assert float(lo) <= float(t) <= float(hi) and verdict == "covers it", (name, t, lo, hi)
+    # the same intervals in the CSV (read untouched by numpy) and the sidecar says what they are
+    table = np.genfromtxt(tmp_path / "identification.csv", delimiter=",", names=True, dtype=None, encoding=None)
+    assert list(table["name"]) == ["F_max", "c1", "c2", "c3"]
+    for r in table:
+        assert r["ci_low"] <= truth.get_dotted(r["key"]) <= r["ci_high"]
+    meta = json.loads((tmp_path / "identification.json").read_text())
+    assert "Wald" in meta["fit"]["interval"]
+    assert "95 % Wald interval" in (tmp_path / "identified.toml").read_text()

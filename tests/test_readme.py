@@ -1,0 +1,176 @@
+"""README's code blocks run (issue 16, item 4a).
+
+Every command line of README.md's code blocks (indented or fenced) is one test, in README order,
+in one shared folder (``examples`` linked into it, ``PATH/`` read as the decomposed recordings'
+folder), so that a command may use what an earlier one wrote (``identify fes.csv``):
+
+* a synopsis line (placeholders such as ``CONFIG.toml``, ``[--plot FIG.png]``, ``TA|GM``): the
+  command exists and its ``--help`` lists every option the line shows;
+* a runnable line: run in-process through ``neuromech.cli.main``, exit code 0;
+* the ``python`` block: executed;
+* a command whose output README quotes (``docs/make_numbers.py``'s NUMBERS: design-fes,
+  identify): each deterministic number it prints is the one README shows;
+* lines in :data:`NOT_RUN` (installs, the test suite itself, a walkthrough's own files) and
+  :data:`SLOW` (over ~20 s: ``-m slow``) are marked, with the reason in the test id.
+
+Measured on the 2-core machine: ~35 s for the default set (the data ones included).
+"""
+from __future__ import annotations
+
+import os
+import re
+import shlex
+import sys
+from pathlib import Path
+
+import pytest
+
+from neuromech.cli import main as cli_main
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+DATA = ROOT.parent / "shared" / "data" / "decomposed-hdsemg"
+
+#: substring of a README line -> why it is not run here (each must still match a line: no rot)
+NOT_RUN = {
+    "python3 -m venv": "installs into a fresh venv (CI does that); its neuromech part runs below",
+    "pip install -e '.[studies]'": "an install",
+    "calibrate-subject TA_35_D.mat --force TA_35_D_force.csv": "needs the force in N, made in docs/real-data.md",
+    "predict-force TA_35_H.mat --muscle subject.toml": "needs calibrate-subject's subject.toml",
+    "validate-units TA_35_D.mat --muscle subject.toml": "needs calibrate-subject's subject.toml",
+}
+#: substring of a README line -> why it is slow (more than ~20 s: run with -m slow)
+SLOW = {
+    "neuromech study examples/studies/sobol_fusion20.toml": "a Sobol study: 1664 runs, ~35-60 s (docs/batch.md)",
+}
+
+#: a placeholder: CONFIG.toml, OUT.csv, FORCE, DIR (not a value such as TA or GM, nor a recording's name)
+PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]{2,}(\.[a-z]+)?$")
+
+
+def code_lines() -> list[tuple[int, str, str]]:
+    """(line number, kind, text): kind ``shell`` (a command line) or ``python`` (a whole block)."""
+    out, fence, block, start = [], None, [], 0
+    for i, line in enumerate(README.read_text().splitlines(), 1):
+        if line.startswith("```"):
+            if fence is None:
+                fence, block, start = line[3:].strip(), [], i
+            else:
+                if fence == "python":
+                    out.append((start, "python", "\n".join(block)))
+                fence = None
+            continue
+        if fence is not None:
+            block.append(line)
+        elif line.startswith("    ") and line.strip():
+            text = line.strip()
+            if text.split()[0] in ("neuromech", "python3", "pip", "python"):
+                out.append((i, "shell", text))
+    return out
+
+
+def _strip_comment(text: str) -> str:
+    return re.split(r"\s+#\s", text, maxsplit=1)[0].strip()
+
+
+def _commands(text: str) -> list[list[str]]:
+    """The ``neuromech ...`` parts of a line (``a && b`` split), as argv lists without the program."""
+    parts = [shlex.split(p) for p in _strip_comment(text).split("&&")]
+    return [p[1:] for p in parts if p and p[0] == "neuromech"]
+
+
+def _is_synopsis(argv: list[str]) -> bool:
+    return any("[" in a or "|" in a or (PLACEHOLDER.match(a) and not (DATA / a).exists()) for a in argv[1:])
+
+
+def _cases():
+    cases = []
+    for line, kind, text in code_lines():
+        marks, reason = [], None
+        for key, why in NOT_RUN.items():
+            if key in text and not (key == "python3 -m venv" and "pytest" not in text):
+                reason = why
+        if kind == "shell" and "pytest" in text:
+            reason = "the test suite itself"
+        for key, why in SLOW.items():
+            if key in text:
+                marks.append(pytest.mark.slow)
+        if "PATH/" in text:
+            marks.append(pytest.mark.data)
+        cases.append(pytest.param(kind, text, reason, marks=marks, id=f"L{line}"))
+    return cases
+
+
+def _make_numbers():
+    """docs/make_numbers.py as a module (registered: its dataclasses look their module up)."""
+    import importlib.util
+
+    if "make_numbers" not in sys.modules:
+        spec = importlib.util.spec_from_file_location("make_numbers", ROOT / "docs" / "make_numbers.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules["make_numbers"] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules["make_numbers"]
+
+
+def check_quoted_numbers(argv: list[str], stderr: str) -> int:
+    """README's numbers from this command's output (docs/make_numbers.py): the deterministic ones
+    must be what it printed. Returns how many were checked."""
+    mn = _make_numbers()
+    text = README.read_text()
+    checked = 0
+    for name, cmd in mn.COMMANDS.items():
+        if cmd[0] != "neuromech" or cmd[1] != argv[0] or Path(cmd[2]).name != Path(argv[1]).name:
+            continue
+        for n in mn.NUMBERS:
+            if n.command != name or n.timing:
+                continue
+            m = mn.find(n, text)
+            assert m, f"README lost the text of {n.name!r} (docs/make_numbers.py)"
+            new = n.fmt.format(mn.value(n, {name: stderr}))
+            assert m.group("v") == new, f"README says {m.group('v')} for {n.name}, the command prints {new}"
+            checked += 1
+    return checked
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("readme")
+    (d / "examples").symlink_to(ROOT / "examples")
+    return d
+
+
+def test_the_tables_name_lines_that_exist():
+    text = README.read_text()
+    for key in list(NOT_RUN) + list(SLOW):
+        assert key in text, f"README no longer has {key!r}: update tests/test_readme.py"
+    assert len(code_lines()) >= 25
+
+
+@pytest.mark.parametrize("kind,text,reason", _cases())
+def test_readme_code(kind, text, reason, workdir, monkeypatch, capsys):
+    if reason and not (text.startswith("python3 -m venv") and "reproduce" in text):
+        pytest.skip(reason)
+    monkeypatch.chdir(workdir)
+    if kind == "python":
+        exec(compile(text, str(README), "exec"), {"__name__": "readme"})
+        return
+    for argv in _commands(text):
+        if _is_synopsis(argv):
+            assert cli_main([argv[0], "--help"]) == 0
+            shown = capsys.readouterr().out
+            for opt in (a.strip("[]") for a in argv[1:]):
+                if opt.startswith("-"):
+                    assert re.search(rf"(^|\s|,){re.escape(opt)}\b", shown), f"{argv[0]} --help lacks {opt}"
+            continue
+        if any("PATH/" in a for a in argv):
+            if not DATA.is_dir():
+                pytest.skip(f"no {DATA}")
+            argv = [a.replace("PATH/", f"{DATA}{os.sep}") for a in argv]
+        if argv[0] in ("estimate-drive", "calibrate-subject") and "--quiet" not in argv:
+            argv = argv + ["--quiet"]
+        code = cli_main(argv)
+        err = capsys.readouterr().err
+        assert code == 0, f"neuromech {' '.join(argv)}: exit {code}: {err}"
+        if argv[0] in ("design-fes", "identify"):
+            assert check_quoted_numbers(argv, err) >= 5
