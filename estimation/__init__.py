@@ -10,6 +10,7 @@ maximal drive, not a force), rates in Hz, times in s.
     d = est.estimate_drive(rec, p, knot_spacing_s=0.05)   # weight=est.DEFAULT_WEIGHT, n_bins=16
     d.drive_percent, d.drive_lo_percent, d.drive_hi_percent, d.rates_Hz, d.force_fitted, d.nrmse
     d.to_csv("drive.csv"); d.rates_to_csv("rates.csv"); d.plot("drive.png"); d.drive()  # -> nm.Drive
+    d.to_dataframe(); d.rates_dataframe()   # pandas; each CSV also gets its JSON sidecar (drive.json)
     w = est.choose_weight(rec, p, method="lcurve")        # or "discrepancy"; w.weight, w.plot(...)
 
     # the pool's force thresholds against a literature distribution: eq 1's a fitted to it
@@ -25,6 +26,7 @@ maximal drive, not a force), rates in Hz, times in s.
     idn = est.identify(est.ForceRecording(t, f, "N"), p, stim, ["F_max", "c1", "c2", "c3"],
                        bounds={"F_max": (100, 5000)}, multistart=2)
     print(idn.summary()); idn.to_toml("identified.toml"); idn.to_csv("table.csv"); idn.plot("fit.png")
+    idn.to_dataframe()      # one row per parameter (pandas); ci_low/ci_high: estimation.identify.INTERVAL
     # identified.toml is a parameter file: preset_file = "identified.toml" in a neuromech config
 
 Command line (entry points of the ``neuromech`` CLI): ``neuromech estimate-drive FORCE --muscle

@@ -8,7 +8,8 @@
                                    intensity_bounds_mA=(0.0, 3.15), pulse_width_us=250.0)
     res = design.solve()     # raises neuromech.SolverError (IPOPT's status, last iterate) on failure
     print(res.summary())     # status, iterations, build/solve s, NRMSE predicted and exact
-    res.to_csv("schedule.csv"); res.forces_to_csv("forces.csv"); res.plot("fes.png")
+    res.to_csv("schedule.csv"); res.forces_to_csv("forces.csv"); res.plot("fes.png")   # + JSON sidecars
+    res.to_dataframe(); res.forces_dataframe()   # pandas: the schedule, the forces
 
 * :class:`Target` (:mod:`ocp.targets`): ``from_csv(path)`` (time_s,force_N), ``points``,
   ``plateau``, ``ramp``, ``trapezoid``, ``sine``; ``quantity`` "F_c" | "F_e"; ``scale`` "N" | "max".
@@ -21,10 +22,10 @@
   ...)``. Every input is checked in the constructor (one-line :class:`neuromech.InputError`), which
   also computes ``max_force_N`` (exact model, maximal stimulation). ``.build()`` (timed), ``.solve()``.
 * :class:`DesignResult`: ``schedule`` (:class:`Schedule`: time_s, intensity_mA, pulse_width_us,
-  charge_nC, ``to_csv``), ``status``, ``iterations``, ``build_s``, ``solve_s``, ``terms``,
+  charge_nC, ``to_csv``, ``to_dataframe``), ``status``, ``iterations``, ``build_s``, ``solve_s``, ``terms``,
   ``time_s`` / ``target_N`` / ``predicted_N`` / ``exact_N`` (1 ms grid), ``nrmse_predicted``,
   ``nrmse_exact``, ``model_gap``, ``exact`` (the neuromech Result), ``to_csv``, ``forces_to_csv``,
-  ``plot``.
+  ``to_dataframe``, ``forces_dataframe``, ``plot``.
 * :func:`ocp.design.constant_schedule`: the constant-intensity schedule holding a plateau (baseline).
 * CLI (:mod:`ocp.cli`): ``neuromech design-fes CONFIG.toml -o schedule.csv``.
 
