@@ -204,7 +204,8 @@ def _cmd_drive(args) -> int:
         known = dr.place_known_units(rec.spikes, est.time_s, est.drive_percent, params)
         prog.stage("with the decomposed units placed")
         est = dr.estimate_drive(rec, params, weight=weight, known=known, progress=prog, **kw)
-    prov = dict(parameters=params, inputs=_inputs(args.force, args.muscle, "FORCE"))
+    prov = dict(parameters=params, inputs=_inputs(args.force, args.muscle, "FORCE"),
+                extra={"muscle": args.muscle, "parameter_set": params.name})
     est.to_csv(out, **prov)
     if rates:
         est.rates_to_csv(rates, **prov)
@@ -304,7 +305,8 @@ def _cmd_identify(args) -> int:
                    output_dt_s=args.output_dt, observe=args.observe)
     idn.to_toml(out)
     if csv:
-        idn.to_csv(csv, parameters=idn.params, inputs=_inputs(args.recording, args.muscle, "RECORDING"))
+        idn.to_csv(csv, parameters=idn.params, inputs=_inputs(args.recording, args.muscle, "RECORDING"),
+                   extra={"muscle": args.muscle})
     if plot:
         idn.plot(plot, title=Path(args.recording).name)
     print(idn.summary(), file=sys.stderr)

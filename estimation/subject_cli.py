@@ -246,6 +246,8 @@ def register_predict_force(subparsers) -> None:
 
 # ----------------------------------------------------------------------------- validate-units
 
+#: loo.csv's columns (neuromech.reconstruction.LeaveOneOut.COLUMNS, tested equal; not imported
+#: here: the CLI registers its commands without importing the reconstruction)
 LOO_COLUMNS = ("unit", "n_discharges", "nrmse_percent", "r2", "onset_error_s", "offset_error_s")
 
 

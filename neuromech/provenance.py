@@ -2,7 +2,7 @@
 
 Every CSV that neuromech writes has exactly one header line of column names (the unit in the
 name: ``time_s``, ``force_N``, ``stiffness_N_per_m``; a name without a unit suffix is a
-dimensionless quantity, unit ``"1"``) and no comment line, so ``pandas.read_csv(path)`` reads it
+dimensionless quantity, unit ``"1"``, or a text column, unit ``""``) and no comment line, so ``pandas.read_csv(path)`` reads it
 untouched. Beside it, a sidecar with the same stem (``force.csv`` -> ``force.json``)::
 
     {
@@ -29,6 +29,7 @@ import datetime as _dt
 import json
 import math
 import os
+import stat
 import sys
 from pathlib import Path
 from typing import Iterable, Mapping
@@ -102,8 +103,6 @@ def has_sidecar(csv_path: str | os.PathLike) -> bool:
     """False for an output that is an existing device or pipe (``/dev/stdout``): no stem to share."""
     p = os.fspath(csv_path)
     try:
-        import stat
-
         return not (os.path.exists(p) and not stat.S_ISREG(os.stat(p).st_mode))
     except OSError:
         return False

@@ -393,8 +393,28 @@ class LeaveOneOut:
     skipped: tuple = ()
     warnings: tuple = ()
 
+    #: Columns of :meth:`to_dataframe` (and of ``neuromech validate-units``' loo.csv).
+    COLUMNS = ("unit", "n_discharges", "nrmse_percent", "r2", "onset_error_s", "offset_error_s")
+
     def column(self, name: str) -> np.ndarray:
         return np.array([getattr(m, name) for m in self.metrics], dtype=float)
+
+    def to_dataframe(self):
+        """One row per left-out unit, :attr:`COLUMNS` (nRMSE in %, errors in s; NaN where a unit
+        got no predicted discharge) as a pandas DataFrame (pandas imported here)."""
+        from .provenance import columns, dataframe
+
+        data = {"unit": self.unit.astype(int), "n_discharges": np.array([m.n_discharges for m in self.metrics], int)}
+        data.update({c: self.column(c) for c in self.COLUMNS[2:]})
+        return dataframe(data, columns(self.COLUMNS))
+
+    def spikes_dataframe(self):
+        """The predicted discharges, long format ``unit, time_s`` (pandas)."""
+        from .provenance import columns, dataframe
+
+        u = np.concatenate([np.full(len(p), int(k)) for k, p in zip(self.unit, self.predicted)] or [np.empty(0, int)])
+        t = np.concatenate([np.asarray(p, float) for p in self.predicted] or [np.empty(0)])
+        return dataframe({"unit": u, "time_s": t}, columns(("unit", "time_s")))
 
     def summary(self) -> dict:
         on = self.column("onset_error_s")

@@ -649,6 +649,12 @@ def test_validate_units_cli_on_the_synthetic_record(files, loo, tmp_path, capsys
     inputs = {"REC.mat": files["mat"], "--muscle": files["cfg"], "--force": files["force"]}
     df, meta = check_csv(out, header, {"nrmse_percent": "%", "onset_error_s": "s"}, inputs)
     assert meta["leave_one_out"]["n_units"] == N_DEC and len(df) == N_DEC
+    from estimation.subject_cli import LOO_COLUMNS
+
+    frame = loo.to_dataframe()                          # the in-memory run's table, same columns
+    assert tuple(frame.columns) == LOO_COLUMNS == rc.LeaveOneOut.COLUMNS
+    assert list(frame["unit"]) == list(df["unit"])
+    assert len(loo.spikes_dataframe()) == sum(len(p) for p in loo.predicted)
     check_csv(spikes, ["unit", "time_s"], {"time_s": "s"}, inputs)
     assert "median" in err.strip().splitlines()[-1]
 
