@@ -51,6 +51,9 @@ COLUMNS: dict[str, tuple[str, str]] = {
     "active_fraction": (DIMENSIONLESS, "fraction of the fibres active (eq 6-8), 0..1"),
     "relaxing_fraction": (DIMENSIONLESS, "fraction of the fibres relaxing (eq 6-8), 0..1"),
     "relaxed_fraction": (DIMENSIONLESS, "fraction of the fibres relaxed (eq 6-8), 0..1"),
+    **{f"fatigue_{t}": (DIMENSIONLESS, f"fraction of the type-{t} units' force capacity lost to fatigue, their "
+                        "fatigue f_i weighted by fibre share (0 = fresh; neuromech.fatigue)")
+       for t in ("S", "FR", "FI", "FF")},
     # FES schedules and designs
     "intensity_mA": ("mA", "stimulation intensity of the pulse"),
     "pulse_width_us": ("us", "pulse width (microseconds)"),

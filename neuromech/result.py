@@ -192,8 +192,8 @@ class Result:
             axes[3].legend(fontsize=7)
         if fatigue:
             for typ in TYPES:
-                axes[4].plot(t, self.series[f"fatigue_{typ}"], lw=0.9, label=typ)
-            axes[4].set_ylabel("fatigue (capacity lost)")
+                axes[4].plot(t, self.series[f"fatigue_{typ}"], lw=0.9, label=f"type {typ}")
+            axes[4].set_ylabel("fatigue, capacity lost (1)")
             axes[4].set_ylim(bottom=0.0)
             axes[4].legend(fontsize=7, ncol=4)
         axes[-1].set_xlabel("time (s)")

@@ -49,11 +49,16 @@ def _result(model):
     return nm.Result(model, {c: (t if c == "time_s" else np.sin(t) + 1.0) for c in cols})
 
 
-@pytest.mark.parametrize("model", ["hill", "twitch"])
+@pytest.mark.parametrize("model", ["hill", "twitch", "fatigue"])
 def test_result_plot(model):
-    fig = _result(model).plot()
+    res = _result("hill" if model == "fatigue" else model)
+    if model == "fatigue":
+        from neuromech.result import FATIGUE_COLUMNS
+
+        res.series.update({c: np.linspace(0, 0.1, 101) for c in FATIGUE_COLUMNS})
+    fig = res.plot()
     check_figure(fig)
-    if model == "hill":
+    if model != "twitch":
         assert fig.axes[1].get_ylabel() == "k_c (N/m)"
         # plotted as N/m: the values on the axis are those of the column
         assert np.allclose(fig.axes[1].lines[0].get_ydata(), np.sin(np.linspace(0, 1, 101)) + 1.0)

@@ -16,7 +16,7 @@ import pytest
 import neuromech as nm
 from neuromech.cli import main as cli_main
 from neuromech.provenance import COLUMNS, columns, sidecar_path, unit_from_name
-from neuromech.result import HILL_COLUMNS, TWITCH_COLUMNS
+from neuromech.result import FATIGUE_COLUMNS, HILL_COLUMNS, TWITCH_COLUMNS
 
 from sidecar_check import check_csv
 
@@ -73,7 +73,7 @@ def test_every_known_column_has_a_unit_matching_its_name():
         assert what
         if unit not in ("", "1", "%") and name not in ("unit",):
             assert unit_from_name(name) == unit, name
-    for name in HILL_COLUMNS + TWITCH_COLUMNS:   # the simulate columns are all described
+    for name in HILL_COLUMNS + TWITCH_COLUMNS + FATIGUE_COLUMNS:   # the simulate columns are all described
         assert name in COLUMNS
     # an unknown column: the unit of its suffix, no description (the tests here would catch it)
     assert columns(["x_Hz"]) == [{"name": "x_Hz", "unit": "Hz", "description": ""}]
@@ -262,3 +262,11 @@ def test_api_to_csv_writes_the_sidecar_and_can_skip_it(tmp_path):
     assert [c["name"] for c in meta["columns"]] == list(TWITCH_COLUMNS) and "parameters" not in meta
     res.to_csv(tmp_path / "b.csv", sidecar=False)
     assert not (tmp_path / "b.json").exists()
+
+
+def test_simulate_with_fatigue_describes_its_columns(tmp_path):
+    cfg = write(tmp_path, "c.toml", STIM.replace("[input]", "[fatigue]\nenabled = true\n[input]"))
+    out = tmp_path / "f.csv"
+    assert run("simulate", cfg, "-o", out) == 0
+    df, meta = check_csv(out, HILL_COLUMNS + FATIGUE_COLUMNS, {c: "1" for c in FATIGUE_COLUMNS}, {"CONFIG": cfg})
+    assert df["fatigue_FF"].iloc[-1] > 0 and meta["parameters"]["fatigue"]["enabled"] is True
