@@ -25,6 +25,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 EX = ROOT / "examples" / "configs"
+DATA = ROOT.parent / "shared" / "data" / "decomposed-hdsemg"   # the decomposed recordings (PATH/ in README)
 
 #: name -> argv (run with the current Python's neuromech; {out} is the temporary folder)
 COMMANDS = {
@@ -32,6 +33,8 @@ COMMANDS = {
     "simulate-fes": ["neuromech", "simulate", str(EX / "fes_protocol.toml"), "-o", "{out}/fes.csv"],
     "identify-fes": ["neuromech", "identify", "{out}/fes.csv", "--muscle", str(EX / "fes_protocol.toml"),
                      "--params", "F_max,c1,c2,c3", "-o", "{out}/identified.toml"],
+    "estimate-drive-ta": ["neuromech", "estimate-drive", str(DATA / "TA_35_D.mat"), "--muscle", "tibialis_caillet",
+                          "--plateau-percent", "35", "-o", "{out}/drive.csv", "--quiet"],
     "bench-ocp": [sys.executable, "-m", "benchmarks.bench_ocp", "--pulses", "10", "30", "100", "--repeat", "3",
                   "--out", "{out}/bench_ocp.json"],
 }
@@ -79,6 +82,8 @@ NUMBERS = [
     Number("identify F_max", "identify-fes", r"F_max\s+([\d.]+)", r"noise-free record: F_max (?P<v>[\d.]+) N", "{:.1f}"),
     Number("identify c2", "identify-fes", r"\nc2\s+([\d.]+)", r"noise-free record: F_max [\d.]+ N, .{0,40}?c2 (?P<v>[\d.]+)",
            "{:.3f}"),
+    Number("estimate-drive TA fit", "estimate-drive-ta", r"fit NRMSE ([\d.]+) %",
+           r"\| fit (?P<v>[\d.]+) %, r\(drive, CDR\)", "{:.2f}"),
     Number("identify c1", "identify-fes", r"\nc1\s+([\d.]+)", r"noise-free record: F_max [\d.]+ N, c1 (?P<v>[\d.]+)",
            "{:.3f}"),
     Number("identify c3", "identify-fes", r"\nc3\s+([\d.]+)", r"noise-free record: .{0,60}?c3 (?P<v>[\d.]+)",
@@ -102,6 +107,9 @@ def run_commands(names: set[str], out: Path) -> dict[str, str]:
         names = names | {"simulate-fes"}
     for name in order:
         if name not in names:
+            continue
+        if name == "estimate-drive-ta" and not DATA.is_dir():
+            print(f"{name}: skipped, no {DATA}", file=sys.stderr)
             continue
         argv = [a.replace("{out}", str(out)) for a in COMMANDS[name]]
         print(f"$ {' '.join(argv)}", file=sys.stderr)
@@ -136,6 +144,8 @@ def main(argv=None) -> int:
         outputs = run_commands({n.command for n in numbers}, Path(d))
     differ = []
     for n in numbers:
+        if n.command not in outputs:
+            continue
         new = n.fmt.format(value(n, outputs))
         m = find(n, text)
         old = m.group("v") if m else None

@@ -172,5 +172,5 @@ def test_readme_code(kind, text, reason, workdir, monkeypatch, capsys):
         code = cli_main(argv)
         err = capsys.readouterr().err
         assert code == 0, f"neuromech {' '.join(argv)}: exit {code}: {err}"
-        if argv[0] in ("design-fes", "identify"):
-            assert check_quoted_numbers(argv, err) >= 5
+        if argv[0] in ("design-fes", "identify") or (argv[0] == "estimate-drive" and "TA_35_D" in argv[1]):
+            assert check_quoted_numbers(argv, err) >= (1 if argv[0] == "estimate-drive" else 5)
