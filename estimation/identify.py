@@ -105,6 +105,10 @@ MUSCLE_FATIGUE = {
 FATIGUE = tuple(n for n in PARAMETERS if PARAMETERS[n].startswith("fatigue."))
 #: Parameters that only act through an FES input.
 FES_ONLY = ("c1", "c2", "c3") + tuple(f"frac_{t}" for t in TYPES)
+#: What ``ci_low`` / ``ci_high`` are without the step check (said in the summary, the TOML comments
+#: and the CSV sidecar; with it: STEP_CHECK_NOTE; ``Identification.interval`` says which).
+INTERVAL = ("95 % Wald interval: estimate +- t(0.975, n - p) x se, se from the Gauss-Newton covariance "
+            "s^2 (J^T J)^-1 (residuals assumed independent; too narrow under model error or correlated residuals)")
 #: A pair more correlated than this is flagged; beyond CORR_UNIDENTIFIABLE (or in a direction of
 #: the scaled Fisher matrix weaker than EIG_FLAG x its largest) its parameters are unidentifiable.
 CORR_FLAG = 0.95
@@ -492,12 +496,18 @@ class Identification:
     starts: list = field(default_factory=list)
     info: dict = field(default_factory=dict)
 
+    @property
+    def interval(self) -> str:
+        """What ``ci_low`` / ``ci_high`` are: the plain Gauss-Newton interval, or the step-checked one."""
+        return self.info.get("interval", INTERVAL)
+
     def summary(self) -> str:
         lines = [f"{'param':<13} {'estimate':>12} {'se':>10} {'95 % interval':>27} {'start':>12}"]
         for n in self.names:
             lines.append(f"{n:<13} {self.estimate[n]:>12.6g} {self.se[n]:>10.3g} "
                          f"[{self.ci_low[n]:>11.6g}, {self.ci_high[n]:>11.6g}] {self.start[n]:>12.6g}"
                          + ("  (not identifiable: no interval)" if n in self.unidentifiable else ""))
+        lines.append(f"interval: {self.interval}")
         lines.append(f"fit NRMSE (eq 29): {100 * self.nrmse:.3f} %; scaled Fisher condition {self.fisher_condition:.3g}")
         for a, b, c in self.flagged_pairs:
             lines.append(f"FLAG strongly correlated: |corr({a}, {b})| = {abs(c):.4f} > {CORR_FLAG}")
@@ -505,8 +515,6 @@ class Identification:
             lines.append(f"FLAG {n} ended on its bound {self.bounds[n]}: widen the bounds or fix it")
         if self.unidentifiable:
             lines.append("not identifiable from this record: " + ", ".join(self.unidentifiable))
-        if "interval" in self.info:
-            lines.append(self.info["interval"])
         if self.nrmse > POOR_FIT:
             lines.append(f"POOR FIT: NRMSE {100 * self.nrmse:.1f} % > {100 * POOR_FIT:.0f} %: the model does not "
                          "explain this record (force unit? known input? muscle?); the intervals mean nothing")
@@ -516,6 +524,7 @@ class Identification:
         """The identified muscle as a parameter file in the preset layout (usable as
         ``preset_file`` by ``neuromech simulate``), with the estimates as comments; atomic."""
         head = ["# identified by neuromech identify (estimation package)",
+                f"# intervals: {self.interval}",
                 f"# fit NRMSE (eq 29) {100 * self.nrmse:.4f} %"
                 + (" -- POOR FIT: the model does not explain the record" if self.nrmse > POOR_FIT else "")]
         for n, k in zip(self.names, self.keys):
@@ -523,20 +532,64 @@ class Identification:
                         f"[{self.ci_low[n]:.6g}, {self.ci_high[n]:.6g}])")
         for a, b, c in self.flagged_pairs:
             head.append(f"# flagged: |corr({a}, {b})| = {abs(c):.3f}")
-        if "interval" in self.info:
-            head.append(f"# {self.info['interval']}")
         data = {k: v for k, v in self.params.items() if k != "description"}
         body = dump_parameters({"description": f"identified from {self.info.get('source', 'a record')}", **data})
         atomic_write_text(path, "\n".join(head) + "\n" + body)
 
-    def to_csv(self, path) -> None:
-        """One row per parameter: name, key, estimate, se, ci_low, ci_high, start, lower, upper."""
-        rows = ["name,key,estimate,se,ci_low,ci_high,start,lower,upper"]
+    COLUMNS = ("name", "key", "unit", "estimate", "se", "ci_low", "ci_high", "start", "lower", "upper")
+
+    def column_info(self) -> list[dict]:
+        """Each CSV column's name, unit and meaning. The numbers of a row are in that row's
+        ``unit`` (the parameter's, from its key: ``mechanics.F_max_N`` -> N)."""
+        from neuromech.provenance import columns
+
+        row = "in the row's unit"
+        return columns(self.COLUMNS, {
+            "name": ("", "short name of the parameter (F_max, c1, ...)"),
+            "key": ("", "the parameter's dotted key in the preset layout"),
+            "unit": ("", "unit of the row's numbers (1: dimensionless)"),
+            "estimate": (row, "least-squares estimate"),
+            "se": (row, "standard error, s (J^T J)^-1/2 (Gauss-Newton, independent residuals)"),
+            "ci_low": (row, f"lower end of the {self.interval}"),
+            "ci_high": (row, f"upper end of the {self.interval}"),
+            "start": (row, "start value of the fit"),
+            "lower": (row, "lower search bound"),
+            "upper": (row, "upper search bound")})
+
+    def _rows(self) -> list[list]:
+        from neuromech.provenance import unit_from_name
+
+        rows = []
         for n, k in zip(self.names, self.keys):
             lo, hi = self.bounds[n]
-            rows.append(",".join([n, k] + ["%.10g" % v for v in (self.estimate[n], self.se[n], self.ci_low[n],
-                                                                   self.ci_high[n], self.start[n], lo, hi)]))
+            rows.append([n, k, unit_from_name(k), self.estimate[n], self.se[n], self.ci_low[n], self.ci_high[n],
+                         self.start[n], lo, hi])
+        return rows
+
+    def to_dataframe(self):
+        """One row per parameter, the columns of :attr:`COLUMNS` (pandas, imported here)."""
+        from neuromech.provenance import dataframe
+
+        rows = self._rows()
+        return dataframe({c: [r[j] for r in rows] for j, c in enumerate(self.COLUMNS)}, self.column_info())
+
+    def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """One row per parameter: name, key, unit, estimate, se, ci_low, ci_high, start, lower,
+        upper (numbers in the row's unit), atomically; with ``sidecar`` its ``<stem>.json`` (the
+        fit's NRMSE, the interval's meaning, the correlation matrix and flags)."""
+        rows = [",".join(self.COLUMNS)]
+        for r in self._rows():
+            rows.append(",".join(r[:3] + ["%.10g" % v for v in r[3:]]))
         atomic_write_text(path, "\n".join(rows) + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            extra = {"fit": {"nrmse": self.nrmse, "interval": self.interval, "correlation": self.correlation,
+                             "parameters": self.names, "flagged_pairs": self.flagged_pairs,
+                             "unidentifiable": self.unidentifiable, "fisher_condition": self.fisher_condition,
+                             **{k: v for k, v in self.info.items() if k != "warnings"}},
+                     **(provenance.pop("extra", None) or {})}
+            write_sidecar(path, self.column_info(), extra=extra, **provenance)
 
     def plot(self, path=None, title: str | None = None):
         import matplotlib
@@ -556,9 +609,8 @@ class Identification:
         ax[1].set_xticks(range(p), self.names, rotation=45, fontsize=8)
         ax[1].set_yticks(range(p), self.names, fontsize=8)
         ax[1].set_title("correlation", fontsize=9)
-        fig.colorbar(im, ax=ax[1], fraction=0.046)
-        if title:
-            ax[0].set_title(title)
+        fig.colorbar(im, ax=ax[1], fraction=0.046, label="correlation (1)")
+        ax[0].set_title(title or f"identification of {', '.join(self.names)}")
         return finish_figure(fig, path, dpi=110)
 
 
@@ -668,7 +720,7 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
 STEP_CHECK_NOTE = ("95 % interval = Student-t Gauss-Newton interval at step h/2 widened on each side by "
                    "|theta(h) - theta(h/2)|, a bound on the step's bias when it falls at least as fast as h")
 #: What the intervals are without it.
-GN_NOTE = "95 % interval = Student-t Gauss-Newton (linearised) interval, independent residuals assumed"
+GN_NOTE = INTERVAL
 
 
 def _identify_once(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,

@@ -125,11 +125,33 @@ class Result:
     def to_array(self) -> np.ndarray:
         return np.column_stack([self.series[c] for c in self.columns])
 
-    def to_csv(self, path: str | os.PathLike) -> None:
-        """Write the columns with a header, atomically."""
+    def column_info(self) -> list[dict]:
+        """Each column's name, unit and meaning (:func:`neuromech.provenance.columns`)."""
+        from .provenance import columns
+
+        return columns(self.columns)
+
+    def to_dataframe(self):
+        """The columns (:attr:`columns`) as a pandas DataFrame (pandas: an optional dependency,
+        imported here); ``df.attrs["units"]`` maps each column to its unit."""
+        from .provenance import dataframe
+
+        return dataframe({c: self.series[c] for c in self.columns}, self.column_info())
+
+    def to_csv(self, path: str | os.PathLike, sidecar: bool = True, *, parameters=None,
+               inputs: dict | None = None, extra: dict | None = None) -> None:
+        """Write the columns with one header line (names with units), atomically; with
+        ``sidecar``, then ``<stem>.json`` beside it (:mod:`neuromech.provenance`: version, command
+        line, ``parameters``, the ``inputs`` files {name: path} with their SHA-256, the date, each
+        column's unit and meaning, this run's :attr:`info` and ``extra``)."""
         row = ",".join(["%.10g"] * len(self.columns))
         body = "\n".join(row % tuple(r) for r in self.to_array().tolist())  # 2x faster than savetxt
         atomic_write_text(path, ",".join(self.columns) + "\n" + body + "\n")
+        if sidecar:
+            from .provenance import write_sidecar
+
+            write_sidecar(path, self.column_info(), parameters=parameters, inputs=inputs,
+                          extra={"model": self.model, "run": self.info, **(extra or {})})
 
     def window(self, t0: float, t1: float) -> "Result":
         m = (self.time_s >= t0) & (self.time_s <= t1)
@@ -137,7 +159,8 @@ class Result:
         return Result(self.model, {k: v[m] for k, v in self.series.items()}, pu, dict(self.info))
 
     def plot(self, path: str | os.PathLike | None = None, title: str | None = None):
-        """Force (total and per type) and, for the hill model, stiffness, strain and states."""
+        """Force (total and per type, N) and, for the hill model, stiffness (N/m), strain and the
+        fibre states (fractions); ``title`` (default: the model and what is shown) on top."""
         import matplotlib
 
         if path is not None:
@@ -154,26 +177,25 @@ class Result:
         if self.model == "hill":
             ax.plot(t, self.series["tendon_force_N"], "0.5", lw=0.8, ls="--", label="tendon F_e")
         for typ in TYPES:
-            ax.plot(t, self.series[f"force_{typ}_N"], lw=0.8, label=typ)
+            ax.plot(t, self.series[f"force_{typ}_N"], lw=0.8, label=f"type {typ}")
         ax.set_ylabel("force (N)")
         ax.legend(fontsize=7, ncol=3)
         if self.model == "hill":
-            axes[1].plot(t, self.series["stiffness_N_per_m"] / 1e3, "C4")
-            axes[1].set_ylabel("k_c (N/mm)")
-            axes[2].plot(t, self.series["strain"], "C5")
-            axes[2].set_ylabel("strain eps_c")
+            axes[1].plot(t, self.series["stiffness_N_per_m"], "C4", label="muscle stiffness k_c")
+            axes[1].set_ylabel("k_c (N/m)")
+            axes[2].plot(t, self.series["strain"], "C5", label="muscle strain eps_c")
+            axes[2].set_ylabel("strain eps_c (1)")
             for c, lab in (("active_fraction", "active"), ("relaxing_fraction", "relaxing"),
                            ("relaxed_fraction", "relaxed")):
                 axes[3].plot(t, self.series[c], label=lab)
-            axes[3].set_ylabel("fibre fraction")
+            axes[3].set_ylabel("fibre fraction (1)")
             axes[3].legend(fontsize=7)
         if fatigue:
             for typ in TYPES:
-                axes[4].plot(t, self.series[f"fatigue_{typ}"], lw=0.9, label=typ)
-            axes[4].set_ylabel("fatigue (capacity lost)")
+                axes[4].plot(t, self.series[f"fatigue_{typ}"], lw=0.9, label=f"type {typ}")
+            axes[4].set_ylabel("fatigue, capacity lost (1)")
             axes[4].set_ylim(bottom=0.0)
             axes[4].legend(fontsize=7, ncol=4)
         axes[-1].set_xlabel("time (s)")
-        if title:
-            axes[0].set_title(title)
+        axes[0].set_title(title or f"{self.model} model: muscle force, total and per type")
         return finish_figure(fig, path, dpi=120)
