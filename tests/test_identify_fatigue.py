@@ -173,7 +173,7 @@ def test_identify_cli_fatigue(tmp_path, capsys):
 
     ident = load_parameter_file(out)
     text = out.read_text()
-    assert "fatigue.FF.fatigue_per_discharge" in text and "95 % interval" in text
+    assert "fatigue.FF.fatigue_per_discharge" in text and "# intervals: 95 %" in text
     assert ident["fatigue"]["FF"]["fatigue_per_discharge"] == pytest.approx(5e-3, rel=0.03)
     # fatigue off in the muscle: one line, exit 2, nothing written
     cfg.write_text(CFG.format(enabled="false", trains=trains))
