@@ -1,6 +1,7 @@
 """The ``neuromech`` command.
 
     neuromech simulate CONFIG.toml -o OUT.csv [--model hill|twitch] [--set KEY=VALUE ...] [--plot FIG.png]
+                       [--solver kernel|cvodes|idas|collocation] [--force]
     neuromech presets [--keys] [--show NAME]
     neuromech reproduce STUDY --out DIR
     neuromech --version
@@ -251,13 +252,17 @@ def _cmd_simulate(args) -> int:
         check_plot_format(plot)
     if args.model is not None and args.model not in MODELS:
         raise InputError("--model", f"unknown model {args.model!r}", ", ".join(MODELS))
+    from .integrators import SOLVERS
+
+    if args.solver not in SOLVERS:
+        raise InputError("--solver", f"unknown solver {args.solver!r}", ", ".join(SOLVERS))
 
     # never overwrite an input: the config, its input files and parameter file (before any work)
     check_distinct_outputs({"-o": out, "--plot": plot},
                            {"CONFIG": args.config, **config_input_files(args.config, args.set or ())})
     t0 = time.perf_counter()
     cfg = load_config(args.config, args.set or ())
-    result = cfg.run(args.model)
+    result = cfg.run(args.model, args.solver, {"force": True} if args.force else None)
     wall = time.perf_counter() - t0
 
     created: list[Path] = []
@@ -279,7 +284,8 @@ def _cmd_simulate(args) -> int:
     f = result.force_N
     j = int(f.argmax()) if f.size else 0
     groups = result.info.get("n_groups")
-    print(f"{PROG}: {result.model} model, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
+    solver = f" ({result.info['solver']})" if "solver" in result.info else ""
+    print(f"{PROG}: {result.model} model{solver}, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
           f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
           f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
           f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + new_folders_note(), file=sys.stderr)
@@ -371,6 +377,11 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                    help="override a config key (input.*, simulation.*, preset, preset_file) or a "
                         "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
+    s.add_argument("--solver", default="kernel", metavar="kernel|cvodes|idas|collocation",
+                   help="the hill model's integrator: the compiled fixed-step kernel, or one of "
+                        "CasADi's (small muscles or lumped pools; docs/solvers.md)")
+    s.add_argument("--force", action="store_true",
+                   help="run a CasADi solver past its size limit (groups, estimated time)")
     s.set_defaults(func=_cmd_simulate)
 
     r = sub.add_parser("presets", help="list presets and parameter keys",

@@ -516,10 +516,18 @@ class SimulationConfig:
         # the recorded units become pool units 1..m (the smallest, recruited first); the rest stay silent
         return SpikeTrains.from_lists([rec.spikes.unit(i) for i in range(m)], n_units=n, field=str(path))
 
-    def run(self, model: str | None = None) -> Result:
-        """Simulate with the config's model, or ``model`` ("hill" | "twitch"); returns the Result."""
+    def run(self, model: str | None = None, solver: str = "kernel", solver_options: dict | None = None) -> Result:
+        """Simulate with the config's model, or ``model`` ("hill" | "twitch"); returns the Result.
+        ``solver``/``solver_options``: the hill model's integrator (:func:`neuromech.simulate.simulate`)."""
         model = _choice("--model", model, MODELS) if model is not None else self.simulation.model
-        if model == "hill":   # before any spike is generated; the twitch model has no strain step
+        if solver != "kernel" or solver_options:   # before any spike is generated
+            from .integrators import check_no_fatigue, check_solver
+
+            check_solver(solver)
+            if model != "hill":
+                raise InputError("--solver", f"{solver!r} with the {model} model", "kernel (solvers integrate the hill model)")
+            check_no_fatigue(self.params, solver)
+        elif model == "hill":   # before any spike is generated; the twitch model has no strain step
             from .simulate import check_stability
 
             check_stability(self.params, None, self.simulation.dt_s)
@@ -530,7 +538,7 @@ class SimulationConfig:
             from .simulate import simulate
 
             res = simulate(muscle, spikes, self.params, sim.duration_s, dt_s=sim.dt_s,
-                           output_dt_s=sim.output_dt_s, lump=sim.lump)
+                           output_dt_s=sim.output_dt_s, lump=sim.lump, solver=solver, solver_options=solver_options)
         else:
             from .twitch import simulate_twitch
 

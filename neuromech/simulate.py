@@ -217,14 +217,21 @@ def check_stability(params: Parameters, muscle: Muscle | None, dt_s: float) -> N
 
 def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s: float,
              dt_s: float | None = None, output_dt_s: float | None = 1e-3, lump: bool = True,
-             per_unit: bool = False, chunk_steps: int = 1000) -> Result:
+             per_unit: bool = False, chunk_steps: int = 1000, solver: str = "kernel",
+             solver_options: dict | None = None) -> Result:
     """Simulate the hill-type model for ``duration_s`` seconds from rest.
 
     ``dt_s``: integration step (default ``params["simulation"]["dt_s"]``, 0.1 ms);
     ``output_dt_s``: spacing of the returned samples (a multiple of dt; None = every step).
     ``per_unit=True`` also returns per-unit force and stiffness, shape (N, T), at the samples.
     Returns a :class:`Result` with the columns of :data:`neuromech.result.HILL_COLUMNS`.
+    ``solver``: "kernel" (this scheme) or one of CasADi's integrators, "cvodes", "idas",
+    "collocation", with ``solver_options`` (:func:`neuromech.integrators.simulate_casadi`).
     """
+    if solver != "kernel" or solver_options:   # issue 16: CasADi's integrators
+        from .integrators import dispatch
+
+        return dispatch(muscle, spikes, params, duration_s, dt_s, output_dt_s, lump, per_unit, solver, solver_options)
     t_wall = time.perf_counter()
     for name, flag in (("lump", lump), ("per_unit", per_unit)):
         if not isinstance(flag, (bool, np.bool_)):
