@@ -65,12 +65,13 @@ COLLOCATION_STEP_S = 5e-4
 #: a state of 8 G + 4 numbers), and the largest estimated wall time (s).
 MAX_GROUPS = {"cvodes": 200, "idas": 200, "collocation": 40}
 MAX_ESTIMATED_S = 600.0
-#: Measured cost of one integrator call (s) = A + B G + C G^2 for G groups, per solver (default
-#: tolerances; this project's machine, 2 cores, docs/solvers.md): the adaptive solvers grow
-#: linearly (sparse LU of an arrow Jacobian), CasADi's collocation about quadratically (its Newton
-#: system on 3 (8 G + 4) unknowns: 1.1 ms a call at 10 groups, 28 ms at 40). For the estimate only.
-COST_PER_CALL = {"cvodes": (2.5e-4, 2.9e-5, 0.0), "idas": (4.5e-4, 4.4e-5, 0.0),
-                 "collocation": (4e-4, 0.0, 1.7e-5)}
+#: Cost of one integrator call (s) = A + B G + C G^2 for G groups, per solver, at the default
+#: tolerances: fitted to the fusion (4 groups) and voluntary (14 groups) runs of docs/solvers.md on
+#: this project's machine (2 cores) at load average ~5, so on an idle machine runs take 2 to 3
+#: times less. The adaptive solvers grow linearly (sparse LU of an arrow Jacobian), CasADi's
+#: collocation about quadratically (its Newton system has 3 (8 G + 4) unknowns). For the estimate.
+COST_PER_CALL = {"cvodes": (4e-4, 1e-4, 0.0), "idas": (8e-4, 1.7e-4, 0.0),
+                 "collocation": (4e-4, 0.0, 3.4e-5)}
 
 #: Grid on which the calcium crossings of U_c are bracketed before bisection, s.
 CROSSING_GRID_S = 2.5e-5
@@ -286,12 +287,14 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
                  "a shorter run or fewer units")
     groups = build_groups(muscle, spikes, lump)
     n = groups.n
-    if n > MAX_GROUPS[solver] and not force:
-        raise InputError("solver", f"{solver} on {n} groups (each piece restarts the solver on "
-                         f"{8 * n + 4} states)", f"at most {MAX_GROUPS[solver]} groups (lump=True, fewer units), "
-                         "solver 'kernel', or force=True (--force)")
     n_steps = int(np.ceil(duration_s / dt - 1e-9))
     n_out = -(-n_steps // rec_every)
+    if n > MAX_GROUPS[solver] and not force:   # a rough estimate: an arrival and two crossings a spike
+        rough = estimate_wall_s(solver, n, n_out + 3 * int(groups.spikes.times.size))
+        raise InputError("solver", f"{solver} on {n} groups (each piece restarts the solver on "
+                         f"{8 * n + 4} states; ~{rough:.3g} s estimated)",
+                         f"at most {MAX_GROUPS[solver]} groups (lump=True, fewer units), "
+                         "solver 'kernel', or force=True (--force)")
     out_dt = dt * rec_every
     out_t = np.arange(n_out + 1) * out_dt
     smooth = switches.sharpness is not None
@@ -319,8 +322,8 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     xcur = np.concatenate([np.zeros(mu), rest_state(params)[:4]])
     alpha = np.array([1.0 if g.U_r >= g.U_c else 0.0 for g in gt])
     par = np.zeros(n + 1)
-    rows = np.zeros((n_out + 1, xcur.size))
-    rows[0] = xcur
+    # kept at each sample: k, F and the filter sum of every group, strain and tendon force
+    k_s, F_s, c_s, mus_s = (np.zeros((n_out, n)), np.zeros((n_out, n)), np.zeros((n_out, n)), np.zeros((n_out, 2)))
     t, calls = 0.0, 0
     for tm, kind, gi, val in zip(mt.tolist(), mk.tolist(), mg.tolist(), mv.tolist()):
         if tm > t:
@@ -342,13 +345,14 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
         elif kind == 1:
             alpha[gi] = val
         else:
-            rows[gi] = xcur
+            b = xcur[:mu].reshape(n, PER_GROUP)
+            k_s[gi - 1], F_s[gi - 1], c_s[gi - 1] = b[:, 0], b[:, 1], b[:, 2:].sum(1)
+            mus_s[gi - 1] = xcur[mu], xcur[mu + 2]
     wall = time.perf_counter() - t_wall
 
-    blocks = rows[1:, :mu].reshape(n_out, n, PER_GROUP)
-    k, Fu, c = blocks[:, :, 0], blocks[:, :, 1], blocks[:, :, 2:].sum(2)
+    k, Fu, c = k_s, F_s, c_s
     rec = np.zeros((n_out, 10))       # the kernel's RECORD columns
-    rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = Fu.sum(1), rows[1:, mu + 2], k.sum(1), rows[1:, mu]
+    rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = Fu.sum(1), mus_s[:, 1], k.sum(1), mus_s[:, 0]
     for ti in range(4):
         sel = groups.type_index == ti
         rec[:, 4 + ti] = Fu[:, sel].sum(1)
