@@ -256,6 +256,9 @@ def _cmd_simulate(args) -> int:
 
     if args.solver not in SOLVERS:
         raise InputError("--solver", f"unknown solver {args.solver!r}", ", ".join(SOLVERS))
+    if args.force and args.solver == "kernel":
+        raise InputError("--force", "lifts the CasADi solvers' size limit; the kernel has none",
+                         "with --solver " + "|".join(SOLVERS[1:]))
 
     # never overwrite an input: the config, its input files and parameter file (before any work)
     check_distinct_outputs({"-o": out, "--plot": plot},

@@ -163,3 +163,5 @@ def test_cli_solver(tmp_path, capsys):
                            "(allowed: kernel, cvodes, idas, collocation)")
     code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "g.csv"), "--solver", "idas", "--model", "twitch"])
     assert code == 2 and "--solver: 'idas' with the twitch model" in capsys.readouterr().err
+    code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "g.csv"), "--force"])
+    assert code == 2 and "--force: lifts the CasADi solvers' size limit" in capsys.readouterr().err
