@@ -259,9 +259,12 @@ def _cmd_simulate(args) -> int:
     if args.force and args.solver == "kernel":
         raise InputError("--force", "lifts the CasADi solvers' size limit; the kernel has none",
                          "with --solver " + "|".join(SOLVERS[1:]))
+    emg = None
+    if args.emgfile is not None:
+        emg = check_output(args.emgfile, "--emgfile")
 
     # never overwrite an input: the config, its input files and parameter file (before any work)
-    check_distinct_outputs({"-o": out, "--plot": plot},
+    check_distinct_outputs({"-o": out, "--plot": plot, "--emgfile": emg},
                            {"CONFIG": args.config, **config_input_files(args.config, args.set or ())})
     t0 = time.perf_counter()
     cfg = load_config(args.config, args.set or ())
@@ -276,6 +279,11 @@ def _cmd_simulate(args) -> int:
             if not existed:
                 created.append(plot)
         result.to_csv(out)  # atomic: a temporary file renamed over the target
+        if emg is not None:
+            existed = emg.exists()
+            _save_run_emgfile(emg, cfg, result)
+            if not existed:
+                created.append(emg)
     except BrokenPipeError:
         raise   # -o /dev/stdout | head: the reader left (main() exits quietly)
     except OSError as e:
@@ -291,8 +299,27 @@ def _cmd_simulate(args) -> int:
     print(f"{PROG}: {result.model} model{solver}, {cfg.simulation.duration_s:g} s of {cfg.params.name}: "
           f"{muscle.n_units} units, {groups if groups is not None else 'n/a'} groups, "
           f"{spikes.times.size} spikes; wall {wall:.2f} s; peak force {f[j]:.4g} N at "
-          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + new_folders_note(), file=sys.stderr)
+          f"{result.time_s[j]:.3f} s -> {out}" + (f", {plot}" if plot else "") + (f", {emg}" if emg else "")
+          + new_folders_note(), file=sys.stderr)
     return 0
+
+
+#: Sampling frequency of an emgfile written from a run without a recording (HD-sEMG's usual), Hz.
+EMGFILE_FSAMP_HZ = 2048.0
+
+
+def _save_run_emgfile(path: Path, cfg, result) -> None:
+    """The run's trains and force (N, resampled on the emgfile's grid) as an openhdemg emgfile."""
+    import numpy as np
+
+    from .emgfile import save_emgfile
+
+    _, spikes = cfg.build()
+    fs = cfg.recording.fsamp_Hz if cfg.recording is not None else EMGFILE_FSAMP_HZ
+    duration = float(cfg.simulation.duration_s)
+    n = int(round(duration * fs))
+    force = np.interp(np.arange(n) / fs, result.time_s, result.force_N)
+    save_emgfile(path, spikes, fs, duration, force=force, source_name=f"neuromech {cfg.params.name}")
 
 
 def _cmd_presets(args) -> int:
@@ -385,6 +412,9 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                         "CasADi's (small muscles or lumped pools; docs/solvers.md)")
     s.add_argument("--force", action="store_true",
                    help="run a CasADi solver past its size limit (groups, estimated time)")
+    s.add_argument("--emgfile", metavar="TRAINS.json",
+                   help="also save the run's spike trains (decomposed, reconstructed or simulated) and its force "
+                        "as an openhdemg emgfile (neuromech.emgfile), at the recording's fsamp, else 2048 Hz")
     s.set_defaults(func=_cmd_simulate)
 
     r = sub.add_parser("presets", help="list presets and parameter keys",
@@ -433,8 +463,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    import warnings
+
+    from .errors import NeuromechWarning
+
+    plain = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):   # ours: one line, no source
+        if issubclass(category, NeuromechWarning):
+            print(f"neuromech: warning: {message}", file=sys.stderr)
+        else:
+            plain(message, category, filename, lineno, file, line)
+
     try:
-        return args.func(args)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", NeuromechWarning)
+            warnings.showwarning = show
+            return args.func(args)
     except InputError as e:
         _error(str(e))
         return 2

@@ -265,6 +265,7 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     """
     from .errors import finite_real
     from .memory import check_memory
+    from .kernel import RECORD
     from .simulate import _per_unit, _result_from_records, build_groups, check_physical, check_times, rest_state
 
     t_wall = time.perf_counter()
@@ -351,7 +352,7 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     wall = time.perf_counter() - t_wall
 
     k, Fu, c = k_s, F_s, c_s
-    rec = np.zeros((n_out, 10))       # the kernel's RECORD columns
+    rec = np.zeros((n_out, len(RECORD)))       # the kernel's RECORD columns (no fatigue)
     rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = Fu.sum(1), mus_s[:, 1], k.sum(1), mus_s[:, 0]
     for ti in range(4):
         sel = groups.type_index == ti
@@ -362,9 +363,9 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
             a_, _, g_ = cal.activation_states(u, ct, params["calcium"]["relaxed_tolerance_umol_per_L"])
             rec[:, 8] += a_ @ groups.weight[sel]
             rec[:, 9] += g_ @ groups.weight[sel]
-    res = _result_from_records(rec, groups, muscle, params, out_dt)
+    res = _result_from_records(rec, RECORD, groups, muscle, params, out_dt)
     if per_unit:
-        res.per_unit = _per_unit(Fu.T, k.T, groups, muscle)
+        res.per_unit = _per_unit({"F": Fu.T, "k": k.T}, groups, muscle)
     check_physical(res)
     res.info.update(scheme=f"CasADi {solver} between spike arrivals" + (" and calcium crossings" if not smooth else ""),
                     solver=solver, rtol=rtol, atol=atol, switches=str(switches), dt_s=dt, output_dt_s=out_dt,

@@ -135,8 +135,7 @@ def test_bad_input_is_refused_in_one_line(tiny, monkeypatch):
             nm.simulate(m, sp, p, 0.6, **kw)
         assert str(e.value).startswith(msg) and "\n" not in str(e.value), str(e.value)
     # parameters with fatigue enabled (the feature added to the kernel): refused, not ignored
-    fat = load_preset("fusion_M1").override({"anatomy.n_units": 8})
-    dict.__setitem__(fat, "fatigue", {"enabled": True})
+    fat = load_preset("fusion_M1").override({"anatomy.n_units": 8, "fatigue.enabled": True})
     with pytest.raises(InputError, match=r"^fatigue.enabled: true: the cvodes solver does not model fatigue"):
         nm.simulate(m, sp, fat, 0.6, solver="cvodes")
     # too many groups; too long a run: refused with the estimate, unless forced
@@ -163,5 +162,10 @@ def test_cli_solver(tmp_path, capsys):
                            "(allowed: kernel, cvodes, idas, collocation)")
     code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "g.csv"), "--solver", "idas", "--model", "twitch"])
     assert code == 2 and "--solver: 'idas' with the twitch model" in capsys.readouterr().err
+    fatigue = FUSION.parent / "fatigue_quadriceps_intermittent.toml"
+    code = cli.main(["simulate", str(fatigue), "-o", str(tmp_path / "g.csv"), "--solver", "collocation"])
+    assert code == 2 and capsys.readouterr().err.strip() == (
+        "neuromech: error: fatigue.enabled: true: the collocation solver does not model fatigue "
+        "(allowed: false, or solver 'kernel')")
     code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "g.csv"), "--force"])
     assert code == 2 and "--force: lifts the CasADi solvers' size limit" in capsys.readouterr().err
