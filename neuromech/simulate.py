@@ -220,7 +220,8 @@ def check_stability(params: Parameters, muscle: Muscle | None, dt_s: float) -> N
 
 def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s: float,
              dt_s: float | None = None, output_dt_s: float | None = 1e-3, lump: bool = True,
-             per_unit: bool = False, chunk_steps: int = 1000) -> Result:
+             per_unit: bool = False, chunk_steps: int = 1000, solver: str = "kernel",
+             solver_options: dict | None = None) -> Result:
     """Simulate the hill-type model for ``duration_s`` seconds from rest.
 
     ``dt_s``: integration step (default ``params["simulation"]["dt_s"]``, 0.1 ms);
@@ -231,7 +232,13 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     the result adds ``fatigue_S`` .. ``fatigue_FF`` (the fraction of the type's force capacity lost:
     its units' f weighted by fibre share, 0 = fresh) and,
     with ``per_unit``, ``per_unit["fatigue"]`` (N, T).
+    ``solver``: "kernel" (this scheme) or one of CasADi's integrators, "cvodes", "idas",
+    "collocation", with ``solver_options`` (:func:`neuromech.integrators.simulate_casadi`).
     """
+    if solver != "kernel" or solver_options:   # issue 16: CasADi's integrators
+        from .integrators import dispatch
+
+        return dispatch(muscle, spikes, params, duration_s, dt_s, output_dt_s, lump, per_unit, solver, solver_options)
     t_wall = time.perf_counter()
     for name, flag in (("lump", lump), ("per_unit", per_unit)):
         if not isinstance(flag, (bool, np.bool_)):
