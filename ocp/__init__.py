@@ -27,6 +27,12 @@
   ``plot``.
 * :func:`ocp.design.constant_schedule`: the constant-intensity schedule holding a plateau (baseline).
 * CLI (:mod:`ocp.cli`): ``neuromech design-fes CONFIG.toml -o schedule.csv``.
+* Endurance (issue 14): :class:`EnduranceDesign` (:mod:`ocp.endurance`): per-contraction intensity
+  (or pulse width) and frequency for the most contractions holding a target on a fatiguing muscle,
+  on the contraction-level model :class:`ContractionModel` (:mod:`ocp.contraction`), validated
+  on the exact model; ``.solve()`` -> :class:`EnduranceResult` (``summary()``, ``to_csv``,
+  ``forces_to_csv``, ``summary_to_json``, ``plot``); CLI ``neuromech design-endurance CONFIG.toml -o
+  schedule.csv`` (:mod:`ocp.endurance_cli`).
 
 Modules: :mod:`ocp.targets`, :mod:`ocp.model` (the smoothed ON/OFF-pool surrogate built from
 neuromech's step functions), :mod:`ocp.design` (multiple-shooting NLP, IPOPT, exact re-simulation),
@@ -34,8 +40,11 @@ neuromech's step functions), :mod:`ocp.design` (multiple-shooting NLP, IPOPT, ex
 """
 from .design import (DECISIONS, HESSIANS, OBJECTIVES, DesignResult, PulseTrain, Schedule, SolverOptions,
                      StimulationDesign, constant_schedule)
+from .contraction import ContractionModel, ForceTables, Protocol
+from .endurance import EnduranceDesign, EnduranceResult, held_count
 from .model import Surrogate, SurrogateOptions
 from .targets import Target
 
-__all__ = ["DECISIONS", "HESSIANS", "OBJECTIVES", "DesignResult", "PulseTrain", "Schedule", "SolverOptions",
+__all__ = ["ContractionModel", "EnduranceDesign", "EnduranceResult", "ForceTables", "Protocol", "held_count",
+           "DECISIONS", "HESSIANS", "OBJECTIVES", "DesignResult", "PulseTrain", "Schedule", "SolverOptions",
            "StimulationDesign", "Surrogate", "SurrogateOptions", "Target", "constant_schedule"]

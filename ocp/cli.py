@@ -96,15 +96,15 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _apply_sets(raw: dict, sets) -> dict:
+def _apply_sets(raw: dict, sets, top_keys=TOP_KEYS) -> dict:
     from neuromech.parameters import parse_assignment
 
     raw = copy.deepcopy(raw)
     for text in sets or ():
         key, value = parse_assignment(text)
         parts = key.split(".")
-        if not key or parts[0] not in TOP_KEYS:
-            raise InputError(f"--set {key}", "unknown key", ", ".join(TOP_KEYS) + " (dotted)")
+        if not key or parts[0] not in top_keys:
+            raise InputError(f"--set {key}", "unknown key", ", ".join(top_keys) + " (dotted)")
         d = raw
         for p in parts[:-1]:
             d = d.setdefault(p, {})

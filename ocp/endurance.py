@@ -1,0 +1,389 @@
+"""Design for endurance (issue 14, item 4): the most contractions that hold a target force.
+
+    design = EnduranceDesign(muscle, params)            # params with fatigue.enabled = true
+    res = design.solve()                                # EnduranceResult; SolverError if IPOPT fails
+    res.to_csv("schedule.csv"); res.forces_to_csv("forces.csv"); res.summary_to_json("summary.json")
+
+Definitions (each a constructor argument):
+
+* protocol (:class:`ocp.contraction.Protocol`): contraction j starts at j (on_s + off_s), 5 s on,
+  5 s off; its *plateau mean* is the exact model's mean force (F_c, 1 ms samples) over
+  [onset + settle_s, onset + on_s] (settle 1 s);
+* *fresh maximal force* F_max,fresh: the plateau mean of one contraction at the device maximum
+  (i_max, or pw_max) at ``reference_frequency_Hz`` (50 Hz) of the exact model with fatigue off;
+  the target is ``target_fraction`` (0.30) of it; a contraction *holds* it when its plateau mean
+  is >= the target; the *held count* of a schedule is the largest N with contractions 1..N all
+  holding it, on the exact model with fatigue on (:func:`neuromech.simulate`);
+* decisions: per contraction the amplitude (intensity in mA, or pulse width in us: eq 4 or eq 3,
+  ``amplitude``) and the frequency (Hz), within bounds; the pulse count is on_s x frequency.
+
+Method: the contraction-level model (:class:`ocp.contraction.ContractionModel`, per-unit fatigue
+over contractions, forces tabulated from the exact fresh model) chained over N contractions
+(``mapaccum``, single shooting: the decisions are the only variables). For a given N,
+the max-min NLP
+
+    maximise t   subject to   F_j(x, f) >= t F_target (1 + margin),  j = 1..N,  bounds on x, f
+
+(smooth: an epigraph variable t; IPOPT, L-BFGS Hessian) says whether N is reachable (t* >= 1);
+N is found by bisection between 0 and ``n_max`` (t*(N) does not increase with N: the first N - 1
+contractions of a schedule for N are one for N - 1), each solve warm-started from the previous
+one. Every solve's IPOPT status is recorded in the result (``solves``, the summary); a solve that
+ends with another status than Solve_Succeeded / Solved_To_Acceptable_Level shows nothing: its N
+counts as not reachable and its iterate is never used. If no solve shows even one contraction
+reachable, :class:`neuromech.errors.SolverError` (with the last failed status) is raised. The designed schedule (the largest reachable N) is then
+simulated with the exact model, and that count is the result.
+
+Baseline (:meth:`EnduranceDesign.baseline`): constant ``reference_frequency_Hz`` (50 Hz), constant
+amplitude tuned by bisection on the exact model to just reach the target in the first
+contraction (the issue's "best constant schedule"); also reported: the best constant amplitude
+at that frequency over a grid (exact model), a stronger baseline.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from neuromech.anatomy import Muscle
+from neuromech.errors import InputError, SolverError, check_int, finite_real
+from neuromech.fatigue import enabled as fatigue_enabled
+from neuromech.parameters import Parameters
+from neuromech.recruitment import MAX_TRAIN_HZ
+from neuromech.result import atomic_write_text, finish_figure
+
+from .contraction import AMPLITUDES, ContractionModel, ForceTables, Protocol, amplitude_limit, exact_plateaus
+
+OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: the held count is measured on at most this many contractions beyond the design's horizon check
+MAX_CONTRACTIONS = 1000
+
+
+def held_count(plateaus_N, target_N: float) -> int:
+    """The largest N such that contractions 1..N all have plateau means >= ``target_N``."""
+    bad = np.flatnonzero(np.asarray(plateaus_N) < target_N)
+    return int(bad[0]) if bad.size else int(len(plateaus_N))
+
+
+@dataclass
+class ContractionSchedule:
+    """One row per contraction: onset_s, duration_s, frequency_Hz and the amplitude."""
+
+    onset_s: np.ndarray
+    duration_s: np.ndarray
+    frequency_Hz: np.ndarray
+    amplitude: np.ndarray
+    amplitude_name: str = "intensity"
+
+    @property
+    def column(self) -> str:
+        return "intensity_mA" if self.amplitude_name == "intensity" else "pulse_width_us"
+
+    def to_csv(self, path) -> None:
+        lines = [f"contraction,onset_s,duration_s,frequency_Hz,{self.column}"]
+        for j, row in enumerate(zip(self.onset_s, self.duration_s, self.frequency_Hz, self.amplitude)):
+            lines.append(f"{j + 1}," + ",".join(f"{v:.12g}" for v in row))
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+
+@dataclass
+class Solve:
+    n_contractions: int
+    status: str
+    iterations: int
+    solve_s: float
+    hold_ratio: float       # the worst contraction's predicted force over the target
+    corrected: bool = False  # solved with the exact/model ratios of a validated schedule
+
+
+@dataclass
+class EnduranceResult:
+    target_N: float
+    fresh_max_N: float
+    schedule: ContractionSchedule
+    predicted_N: np.ndarray
+    exact_N: np.ndarray
+    held_designed: int
+    held_predicted: int
+    baseline: dict
+    solves: list = field(default_factory=list)
+    times_s: dict = field(default_factory=dict)
+    model_error: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        b = self.baseline
+        return {
+            "target_N": self.target_N, "fresh_max_N": self.fresh_max_N,
+            "held_designed_exact": self.held_designed, "held_designed_model_uncorrected": self.held_predicted,
+            "held_baseline_exact": b["held"], "baseline_amplitude": b["amplitude"],
+            "baseline_frequency_Hz": b["frequency_Hz"],
+            "held_best_constant_exact": b["best_constant_held"],
+            "best_constant_amplitude": b["best_constant_amplitude"],
+            "gain_vs_baseline": (self.held_designed / b["held"] - 1.0) if b["held"] else None,
+            "gain_vs_best_constant": ((self.held_designed / b["best_constant_held"] - 1.0)
+                                      if b["best_constant_held"] else None),
+            "model_error": self.model_error,
+            "solves": [s.__dict__ for s in self.solves],
+            "times_s": self.times_s,
+        }
+
+    def summary_line(self) -> str:
+        b = self.baseline
+        failed = sum(s.status not in OK_STATUSES for s in self.solves)
+        last = f"{len(self.solves)} solves ({failed} failed: not counted as reachable)" if failed else \
+            f"{len(self.solves)} solves, all {', '.join(sorted({s.status for s in self.solves}))}"
+        return (f"held {self.held_designed} contractions (exact model) vs baseline "
+                f"{b['held']} (constant {b['frequency_Hz']:g} Hz, {b['amplitude']:.3g}), best constant "
+                f"{b['best_constant_held']}; target {self.target_N:.1f} N; {last}; "
+                f"max model error {self.model_error.get('max_abs_rel', float('nan')) * 100:.1f} %")
+
+    def to_csv(self, path) -> None:
+        self.schedule.to_csv(path)
+
+    def forces_to_csv(self, path) -> None:
+        lines = ["contraction,onset_s,target_N,predicted_N,exact_N,held"]
+        for j in range(self.exact_N.size):
+            lines.append(f"{j + 1},{self.schedule.onset_s[j]:.6g},{self.target_N:.6g},{self.predicted_N[j]:.6g},"
+                         f"{self.exact_N[j]:.6g},{int(self.exact_N[j] >= self.target_N)}")
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def summary_to_json(self, path) -> None:
+        atomic_write_text(path, json.dumps(self.summary(), indent=2) + "\n")
+
+    def plot(self, path) -> None:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        n = self.exact_N.size
+        j = np.arange(1, n + 1)
+        fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+        ax[0].plot(j, self.exact_N, "o-", label="designed, exact")
+        ax[0].plot(j, self.predicted_N, "x--", label="designed, model")
+        bj = np.arange(1, self.baseline["exact_N"].size + 1)
+        ax[0].plot(bj, self.baseline["exact_N"], "s-", label="baseline (constant), exact")
+        ax[0].axhline(self.target_N, color="k", lw=0.8, label="target")
+        ax[0].set_ylabel("plateau mean (N)")
+        ax[0].legend(fontsize=8)
+        ax[1].plot(j, self.schedule.amplitude, "o-")
+        ax[1].set_ylabel(self.schedule.column)
+        ax[2].plot(j, self.schedule.frequency_Hz, "o-")
+        ax[2].set_ylabel("frequency (Hz)")
+        ax[2].set_xlabel("contraction")
+        finish_figure(fig, path)
+
+
+def _bounds(name, v, lo, hi, unit):
+    if v is None:
+        return None
+    if not (isinstance(v, (tuple, list)) and len(v) == 2 and all(finite_real(x) for x in v)):
+        raise InputError(name, f"expected [min, max], got {v!r}", f"[min, max] {unit}")
+    a, b = float(v[0]), float(v[1])
+    if not (lo <= a < b <= hi):
+        raise InputError(name, f"[{a:g}, {b:g}] out of range", f"{lo:g} <= min < max <= {hi:g} {unit}")
+    return a, b
+
+
+class EnduranceDesign:
+    """The endurance design problem (every input checked here; :meth:`solve` does the work)."""
+
+    def __init__(self, muscle: Muscle, params: Parameters, protocol: Protocol | None = None,
+                 target_fraction: float = 0.30, reference_frequency_Hz: float = 50.0, n_max: int = 40,
+                 amplitude: str = "intensity", amplitude_bounds=None, frequency_bounds_Hz=(10.0, 100.0),
+                 margin: float = 0.01, max_iter: int = 500, frequency_step_Hz: float = 5.0,
+                 baseline_grid: int = 6, n_sub: int = 4, max_groups: int = 200, correction_rounds: int = 3):
+        if not fatigue_enabled(params):
+            raise InputError("fatigue.enabled", "false", "true (an endurance design needs the fatigue model)")
+        if amplitude not in AMPLITUDES:
+            raise InputError("decision.amplitude", f"{amplitude!r} unknown", " | ".join(AMPLITUDES))
+        self.protocol = protocol or Protocol()
+        if not (finite_real(target_fraction) and 0 < target_fraction < 1):
+            raise InputError("target.fraction", f"{target_fraction!r} out of range", "(0, 1)")
+        if not (finite_real(reference_frequency_Hz) and 0 < reference_frequency_Hz <= MAX_TRAIN_HZ):
+            raise InputError("target.reference_frequency_Hz", f"{reference_frequency_Hz!r} out of range",
+                             f"(0, {MAX_TRAIN_HZ:g}] Hz")
+        self.n_max = check_int("decision.n_max", n_max, 1, MAX_CONTRACTIONS)
+        x_max = amplitude_limit(params, amplitude)
+        unit = "mA" if amplitude == "intensity" else "us"
+        key = "bounds.intensity_mA" if amplitude == "intensity" else "bounds.pulse_width_us"
+        self.amplitude_bounds = _bounds(key, amplitude_bounds, 0.0, x_max, unit) or (0.0, x_max)
+        self.frequency_bounds_Hz = _bounds("bounds.frequency_Hz", frequency_bounds_Hz, 1e-9, 500.0, "Hz")
+        if self.frequency_bounds_Hz[0] * self.protocol.on_s < 1.0:
+            raise InputError("bounds.frequency_Hz", f"min {self.frequency_bounds_Hz[0]:g} Hz gives no pulse in "
+                             f"on_s = {self.protocol.on_s:g} s", f">= {1.0 / self.protocol.on_s:g} Hz")
+        if not (finite_real(margin) and 0 <= margin < 0.5):
+            raise InputError("solver.margin", f"{margin!r} out of range", "[0, 0.5)")
+        self.max_iter = check_int("solver.max_iter", max_iter, 1, 100000)
+        if not (finite_real(frequency_step_Hz) and 0.5 <= frequency_step_Hz <= 100):
+            raise InputError("solver.frequency_step_Hz", f"{frequency_step_Hz!r} out of range", "[0.5, 100] Hz")
+        self.baseline_grid = check_int("baseline.grid", baseline_grid, 1, 50)
+        self.n_sub = check_int("solver.n_sub", n_sub, 1, 100)
+        self.max_groups = check_int("solver.max_groups", max_groups, 1, 100000)
+        self.correction_rounds = check_int("solver.correction_rounds", correction_rounds, 0, 20)
+        self.muscle, self.params, self.amplitude = muscle, params, amplitude
+        self.target_fraction, self.reference_frequency_Hz = float(target_fraction), float(reference_frequency_Hz)
+        self.margin, self.frequency_step_Hz = float(margin), float(frequency_step_Hz)
+        self.x_max = x_max
+        self.print_level = 0
+        self.hessian = "limited-memory"
+        self.softmin_sharpness = 100.0
+
+    # ------------------------------------------------------------------ exact-model pieces
+    def fresh_max_N(self) -> float:
+        fresh = self.params.override({"fatigue.enabled": False})
+        F, _ = exact_plateaus(self.muscle, fresh, self.protocol, [self.x_max], [self.reference_frequency_Hz],
+                              self.amplitude)
+        return float(F[0])
+
+    def exact(self, amplitudes, frequencies_Hz) -> np.ndarray:
+        return exact_plateaus(self.muscle, self.params, self.protocol, amplitudes, frequencies_Hz, self.amplitude)[0]
+
+    def _held_exact(self, amp, freq, target, n_first=8):
+        """Held count of a constant schedule, simulating 8, 16, ... contractions until one fails."""
+        n = min(n_first, self.n_max)
+        while True:
+            F = self.exact(np.full(n, amp), np.full(n, freq))
+            h = held_count(F, target)
+            if h < n or n >= self.n_max:
+                return h, F
+            n = min(2 * n, self.n_max)
+
+    def baseline(self, target_N: float) -> dict:
+        """The constant-frequency baseline: the amplitude reaching the target in the first contraction
+        (bisection on the exact model, to 0.1 % of the device range) and its held count; and the best
+        constant amplitude on a grid from there to the device maximum."""
+        f = self.reference_frequency_Hz
+        lo, hi = self.amplitude_bounds
+        if self.exact([hi], [f])[0] < target_N:
+            raise InputError("target.fraction", f"{self.target_fraction:g}: the target {target_N:.4g} N is not "
+                             f"reached by a first contraction at the maximal amplitude {hi:g}", "a smaller fraction")
+        while hi - lo > 1e-3 * self.x_max:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if self.exact([mid], [f])[0] < target_N else (lo, mid)
+        amp = hi
+        held, F = self._held_exact(amp, f, target_N)
+        best = (held, amp, F)
+        for a in np.linspace(amp, self.amplitude_bounds[1], self.baseline_grid + 1)[1:]:
+            h, Fa = self._held_exact(a, f, target_N)
+            if h > best[0]:
+                best = (h, float(a), Fa)
+        return {"amplitude": float(amp), "frequency_Hz": f, "held": held, "exact_N": F,
+                "best_constant_held": best[0], "best_constant_amplitude": best[1], "best_constant_exact_N": best[2]}
+
+    # ------------------------------------------------------------------ the NLP
+    def _maxmin(self, fun, N, target_N, x0, v0, correction=None):
+        """Maximise the smooth minimum over j <= N of c_j F_j / (F_target (1 + margin)) (bounds only);
+        c_j: the exact/model ratios of a validated schedule (``correction``), else 1."""
+        xs, fs = ca.MX.sym("x", 1, N), ca.MX.sym("v", 1, N)
+        (a_lo, a_hi), (f_lo, f_hi) = self.amplitude_bounds, self.frequency_bounds_Hz
+        acc = fun.mapaccum("chain", N)
+        _, F = acc(ca.DM.zeros(fun.size1_in(0)), xs * a_hi, fs * f_hi)
+        c = np.ones(N) if correction is None else np.asarray(correction, float)
+        r = F * ca.DM(c).T / (target_N * (1.0 + self.margin))
+        k = self.softmin_sharpness
+        softmin = -ca.logsumexp(-k * r.T) / k
+        # a small price on the stimulus: among equally enduring schedules, the gentlest
+        obj = -softmin + 1e-3 * ca.sum2(xs) / N
+        nlp = {"x": ca.vertcat(xs.T, fs.T), "f": obj}
+        opts = {"ipopt.print_level": self.print_level, "print_time": False, "ipopt.max_iter": self.max_iter,
+                "ipopt.hessian_approximation": self.hessian, "ipopt.tol": 1e-6, "ipopt.acceptable_iter": 10,
+                "ipopt.acceptable_tol": 1e-4, "ipopt.sb": "yes"}
+        solver = ca.nlpsol("endurance", "ipopt", nlp, opts)
+        lbx = np.concatenate([np.full(N, a_lo / a_hi), np.full(N, f_lo / f_hi)])
+        ubx = np.ones(2 * N)
+        w0 = np.clip(np.concatenate([x0 / a_hi, v0 / f_hi]), lbx, ubx)
+        t0 = time.perf_counter()
+        sol = solver(x0=w0, lbx=lbx, ubx=ubx)
+        el = time.perf_counter() - t0
+        st = solver.stats()
+        w = np.asarray(sol["x"]).ravel()
+        x, v = np.clip(w[:N] * a_hi, a_lo, a_hi), np.clip(w[N:] * f_hi, f_lo, f_hi)   # IPOPT: bounds to ~1e-8
+        Fx = np.asarray(acc(np.zeros(fun.size1_in(0)), x.reshape(1, -1), v.reshape(1, -1))[1]).ravel()
+        rec = Solve(N, st["return_status"], int(st.get("iter_count", -1)), el, float((c * Fx).min() / target_N),
+                    correction is not None)
+        return rec, x, v
+
+    def solve(self) -> EnduranceResult:
+        times = {}
+        t0 = time.perf_counter()
+        F_fresh = self.fresh_max_N()
+        target = self.target_fraction * F_fresh
+        base = self.baseline(target)
+        times["baseline_s"] = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        tables = ForceTables.tabulate(self.muscle, self.params, self.protocol, self.frequency_bounds_Hz,
+                                      self.amplitude, self.frequency_step_Hz)
+        model = ContractionModel(self.muscle, self.params, self.protocol, tables, self.amplitude,
+                                 max_groups=self.max_groups, n_sub=self.n_sub)
+        self.model = model
+        fun = model.function()
+        times["tabulate_s"] = tables.tabulate_s
+        times["model_build_s"] = time.perf_counter() - t1 - tables.tabulate_s
+
+        t2 = time.perf_counter()
+        solves = []
+        lo, hi = 0, self.n_max + 1          # lo: reachable (0 trivially), hi: not reachable
+        best = None
+        x_prev = np.array([base["amplitude"]])
+        v_prev = np.array([self.reference_frequency_Hz])
+        N = min(self.n_max, max(1, 2 * base["best_constant_held"]))
+        while hi - lo > 1:
+            x0 = np.concatenate([x_prev, np.full(max(0, N - x_prev.size), x_prev[-1])])[:N]
+            v0 = np.concatenate([v_prev, np.full(max(0, N - v_prev.size), v_prev[-1])])[:N]
+            rec, x, v = self._maxmin(fun, N, target, x0, v0)
+            solves.append(rec)
+            # a failed solve (any other IPOPT status) shows nothing: N counts as not reachable, its
+            # status stays in the summary, and its iterate is never used
+            if rec.status in OK_STATUSES and rec.hold_ratio >= 1.0 + self.margin * 0.999:
+                lo, best, x_prev, v_prev = N, (x, v), x, v
+            else:
+                hi = N
+            N = min(self.n_max, max(2 * lo, lo + 1)) if hi > self.n_max else (lo + hi) // 2
+        times["solve_s"] = time.perf_counter() - t2
+        if best is None:
+            failed = [s for s in solves if s.status not in OK_STATUSES]
+            raise SolverError("no solved NLP holds the target for even one contraction on the contraction model"
+                              + (f" ({len(failed)} of {len(solves)} solves failed)" if failed else ""),
+                              failed[-1].status if failed else solves[-1].status)
+        x, v = best
+        t3 = time.perf_counter()
+        pred = model.predict(x, v)
+        F_exact = self.exact(x, v)
+        rel = pred / F_exact - 1.0
+        err = {"max_abs_rel": float(np.max(np.abs(rel))), "mean_rel": float(np.mean(rel)),
+               "on": "the first designed schedule (before corrections)"}
+        cands = [(held_count(F_exact, target), x, v, pred, F_exact)]
+        # model-error correction: re-solve with the exact/model ratio of each contraction of the last
+        # validated schedule and validate again: if some of its contractions failed on the exact
+        # model, for as many contractions (then fewer, if no longer reachable); if all held, for one
+        # more (its ratio: the last one's). The schedule kept has the most contractions held on the
+        # exact model (the first such).
+        for _ in range(self.correction_rounds):
+            h, x, v, pred, F_exact = cands[-1]
+            c, x0, v0 = F_exact / pred, x, v
+            if h == x.size:
+                if x.size >= self.n_max:
+                    break
+                Ns = [x.size + 1]
+                c, x0, v0 = np.append(c, c[-1]), np.append(x, x[-1]), np.append(v, v[-1])
+            else:
+                Ns = range(x.size, max(h, x.size - 3), -1)
+            for N in Ns:
+                rec, xn, vn = self._maxmin(fun, N, target, x0[:N], v0[:N], correction=c[:N])
+                solves.append(rec)
+                if rec.status in OK_STATUSES and rec.hold_ratio >= 1.0 + self.margin * 0.999:
+                    break
+            else:
+                break
+            pn, Fn = model.predict(xn, vn), self.exact(xn, vn)
+            cands.append((held_count(Fn, target), xn, vn, pn, Fn))
+        held, x, v, pred, F_exact = max(cands, key=lambda k: k[0])
+        times["validate_s"] = time.perf_counter() - t3
+        err["corrections"] = len(cands) - 1
+        n = x.size
+        sched = ContractionSchedule(self.protocol.onsets_s(n), np.full(n, self.protocol.on_s), v, x, self.amplitude)
+        times["total_s"] = time.perf_counter() - t0
+        return EnduranceResult(target, F_fresh, sched, pred, F_exact, held_count(F_exact, target),
+                               held_count(pred, target), base, solves, times, err)

@@ -1,0 +1,166 @@
+"""``neuromech design-endurance CONFIG.toml -o schedule.csv``: the most contractions holding a target.
+
+Registered with the ``neuromech`` command through the entry-point group ``neuromech.commands``
+(``design-endurance = "ocp.endurance_cli:register"`` in pyproject.toml). Writes, each atomically:
+the schedule (``-o``: ``contraction,onset_s,duration_s,frequency_Hz,intensity_mA``, or
+``pulse_width_us``), the exact model's plateau means (``--forces``, default
+``<stem>_forces.csv``: ``contraction,onset_s,target_N,predicted_N,exact_N,held``), the summary
+(``--summary``, default ``<stem>_summary.json``: held counts designed vs baseline, solver
+statuses, times, model error) and, with ``--plot FIG.png``, a figure. Bad input: one line, exit
+code 2, before any work; a failed solve (IPOPT's status): one line, exit code 1, nothing written.
+
+Config (TOML; every section optional but ``preset``; method and definitions in
+:mod:`ocp.endurance`)::
+
+    description = "free text"
+    preset = "quadriceps"              # or preset_file = "muscle.toml"
+    [parameters]                       # neuromech parameter overrides, preset layout
+    [fatigue]                          # must switch fatigue on
+    enabled = true
+    [protocol]
+    on_s = 5.0                         # stimulation per contraction (s)
+    off_s = 5.0                        # rest after it (s)
+    settle_s = 1.0                     # the plateau window starts settle_s after the onset
+    [target]
+    fraction = 0.30                    # of the fresh maximal force (device maximum, reference frequency, fatigue off)
+    reference_frequency_Hz = 50.0      # also the baseline's frequency
+    [decision]
+    amplitude = "intensity"            # intensity (eq 4) | pulse_width (eq 3); and the frequency, per contraction
+    n_max = 40                         # largest number of contractions designed for
+    [bounds]
+    intensity_mA = [0.0, 3.15]         # or pulse_width_us = [0.0, 500.0]
+    frequency_Hz = [10.0, 100.0]
+    [solver]
+    margin = 0.01                      # the model must hold (1 + margin) x the target
+    max_iter = 500                     # IPOPT iterations per NLP
+    max_groups = 200                   # fatigue states: groups of adjacent units of one type
+    n_sub = 4                          # fatigue steps over the plateau window
+    frequency_step_Hz = 5.0            # spacing of the tabulated frequencies
+    correction_rounds = 3              # re-solves with the exact/model ratios of the validated schedule
+    [baseline]
+    grid = 6                           # constant amplitudes tried for the best-constant baseline
+
+``--set KEY=VALUE`` overrides any dotted key (``decision.n_max=20``, ``protocol.off_s=10``).
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+from neuromech.cli import check_distinct_outputs, check_output, check_plot_format, new_folders_note
+from neuromech.config import check_keys, expect_table, parameters_from_config, path_values, read_toml
+from neuromech.errors import InputError
+
+from .cli import _apply_sets
+
+TOP_KEYS = ("description", "preset", "preset_file", "parameters", "fatigue", "protocol", "target", "decision",
+            "bounds", "solver", "baseline")
+SECTIONS = {"protocol": ("on_s", "off_s", "settle_s"), "target": ("fraction", "reference_frequency_Hz"),
+            "decision": ("amplitude", "n_max"), "bounds": ("intensity_mA", "pulse_width_us", "frequency_Hz"),
+            "solver": ("margin", "max_iter", "max_groups", "n_sub", "frequency_step_Hz", "correction_rounds"), "baseline": ("grid",)}
+
+
+def register(subparsers) -> None:
+    """Entry point of the ``neuromech.commands`` group: adds ``design-endurance``."""
+    p = subparsers.add_parser("design-endurance", help="design an FES schedule for the most contractions holding a "
+                              "target on a fatiguing muscle (ocp)",
+                              description="Design the per-contraction intensity and frequency of CONFIG.toml; "
+                              "write the schedule to -o.")
+    p.add_argument("config", metavar="CONFIG.toml")
+    p.add_argument("-o", "--output", required=True, metavar="SCHEDULE.csv")
+    p.add_argument("--forces", metavar="FORCES.csv", help="plateau means (default: <stem>_forces.csv next to -o)")
+    p.add_argument("--summary", metavar="SUMMARY.json", help="the summary (default: <stem>_summary.json next to -o)")
+    p.add_argument("--plot", metavar="FIG.png", help="a figure (default: none)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a config key (TOML value)")
+    p.set_defaults(func=run)
+
+
+def _num(sec: dict, section: str, key: str):
+    v = sec[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(f"{section}.{key}", f"expected a number, got {v!r}", "a number")
+    return v
+
+
+def build_endurance(raw: dict, base_dir: str | os.PathLike = "."):
+    """A checked :class:`ocp.EnduranceDesign` from a parsed config (no work done)."""
+    import neuromech as nm
+
+    from .contraction import Protocol
+    from .endurance import EnduranceDesign
+
+    base = Path(base_dir).resolve()
+    raw = expect_table("config", raw)
+    check_keys("", raw, TOP_KEYS)
+    if not isinstance(raw.get("description", ""), str):
+        raise InputError("description", f"expected a string, got {raw['description']!r}", "a string")
+    sec = {}
+    for name, keys in SECTIONS.items():
+        sec[name] = expect_table(name, raw.get(name, {}))
+        check_keys(name, sec[name], keys)
+    params, _ = parameters_from_config(raw, base)
+    muscle = nm.Muscle.from_parameters(params)
+    protocol = Protocol(**{k: _num(sec["protocol"], "protocol", k) for k in sec["protocol"]})
+    kw = {}
+    if "fraction" in sec["target"]:
+        kw["target_fraction"] = _num(sec["target"], "target", "fraction")
+    if "reference_frequency_Hz" in sec["target"]:
+        kw["reference_frequency_Hz"] = _num(sec["target"], "target", "reference_frequency_Hz")
+    d = sec["decision"]
+    amplitude = d.get("amplitude", "intensity")
+    if not isinstance(amplitude, str):
+        raise InputError("decision.amplitude", f"expected a name, got {amplitude!r}", "intensity | pulse_width")
+    if "n_max" in d:
+        kw["n_max"] = d["n_max"]
+    b = sec["bounds"]
+    other = "pulse_width_us" if amplitude == "intensity" else "intensity_mA"
+    if other in b:
+        raise InputError(f"bounds.{other}", f"given with decision.amplitude = {amplitude!r}",
+                         "the bound of the designed amplitude")
+    amp_key = "intensity_mA" if amplitude == "intensity" else "pulse_width_us"
+    if amp_key in b:
+        kw["amplitude_bounds"] = b[amp_key]
+    if "frequency_Hz" in b:
+        kw["frequency_bounds_Hz"] = b["frequency_Hz"]
+    s = sec["solver"]
+    for k in ("margin", "frequency_step_Hz"):
+        if k in s:
+            kw[k] = _num(s, "solver", k)
+    for k in ("max_iter", "max_groups", "n_sub", "correction_rounds"):
+        if k in s:
+            kw[k] = s[k]
+    if "grid" in sec["baseline"]:
+        kw["baseline_grid"] = sec["baseline"]["grid"]
+    return EnduranceDesign(muscle, params, protocol, amplitude=amplitude, **kw)
+
+
+def run(args) -> int:
+    out = check_output(Path(args.output), "-o")
+    stem = out.with_suffix("")
+    forces = check_output(Path(args.forces) if args.forces else Path(f"{stem}_forces.csv"), "--forces")
+    summary = check_output(Path(args.summary) if args.summary else Path(f"{stem}_summary.json"), "--summary")
+    plot = check_output(Path(args.plot), "--plot") if args.plot else None
+    if plot is not None:
+        check_plot_format(plot)
+    t0 = time.perf_counter()
+    cfg = Path(args.config)
+    raw = _apply_sets(read_toml(cfg, "config"), args.set or (), TOP_KEYS)
+    base = cfg.resolve().parent
+    check_distinct_outputs({"-o": out, "--forces": forces, "--summary": summary, "--plot": plot},
+                           {"CONFIG": args.config, **path_values(raw, base, ("preset_file",))})
+    design = build_endurance(raw, base)
+    res = design.solve()  # SolverError -> exit 1, nothing written
+    try:
+        if plot is not None:
+            res.plot(plot)
+        res.forces_to_csv(forces)
+        res.summary_to_json(summary)
+        res.to_csv(out)
+    except OSError as e:
+        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+    written = ", ".join(str(p) for p in (out, forces, summary, plot) if p is not None)
+    print(f"neuromech design-endurance: {res.summary_line()}; wall {time.perf_counter() - t0:.1f} s -> {written}"
+          f"{new_folders_note()}", file=sys.stderr)
+    return 0
