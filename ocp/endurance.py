@@ -17,21 +17,31 @@ Definitions (each a constructor argument):
 * decisions: per contraction the amplitude (intensity in mA, or pulse width in us: eq 4 or eq 3,
   ``amplitude``) and the frequency (Hz), within bounds; the pulse count is on_s x frequency.
 
-Method: the contraction-level model (:class:`ocp.contraction.ContractionModel`, per-unit fatigue
+Method: the contraction-level model (:class:`ocp.contraction.ContractionModel`, per-group fatigue
 over contractions, forces tabulated from the exact fresh model) chained over N contractions
-(``mapaccum``, single shooting: the decisions are the only variables). For a given N,
-the max-min NLP
+(``mapaccum``, single shooting: the 2N scaled decisions are the only variables). For a given N,
 
-    maximise t   subject to   F_j(x, f) >= t F_target (1 + margin),  j = 1..N,  bounds on x, f
+    maximise softmin_j r_j - 1e-3 mean_j(x_j / x_max),   r_j = F_j(x, f) / (F_target (1 + margin)),
+    softmin = -log(sum_j exp(-k r_j)) / k  (k = 100),     bounds on x_j and f_j only
 
-(smooth: an epigraph variable t; IPOPT, L-BFGS Hessian) says whether N is reachable (t* >= 1);
-N is found by bisection between 0 and ``n_max`` (t*(N) does not increase with N: the first N - 1
-contractions of a schedule for N are one for N - 1), each solve warm-started from the previous
-one. Every solve's IPOPT status is recorded in the result (``solves``, the summary); a solve that
+(IPOPT, L-BFGS Hessian). N is *reachable* when the model's min_j F_j / F_target >= 1 + margin.
+(The epigraph form, max t s.t. F_j >= t F_target, did not converge: IPOPT's steps on t left the
+constraints far behind and it ended at Maximum_Iterations_Exceeded on 10 contractions with either
+Hessian, measured on 200 units; the bound-only smooth minimum converges in 120-300 iterations.)
+N is found by bisection between 0 and ``n_max`` (the first N - 1 contractions of a schedule for N
+are one for N - 1), starting at twice the best constant schedule's count, each solve warm-started
+from the last reachable one.
+
+Every solve's IPOPT status is recorded in the result (``solves``, the summary); a solve that
 ends with another status than Solve_Succeeded / Solved_To_Acceptable_Level shows nothing: its N
 counts as not reachable and its iterate is never used. If no solve shows even one contraction
-reachable, :class:`neuromech.errors.SolverError` (with the last failed status) is raised. The designed schedule (the largest reachable N) is then
-simulated with the exact model, and that count is the result.
+reachable, :class:`neuromech.errors.SolverError` (with the last failed status) is raised.
+
+Validation and corrections: the schedule is simulated with the exact model (fatigue on), and that
+held count is the result. Then up to ``correction_rounds`` re-solves use the exact/model ratio
+c_j of each contraction of the last validated schedule (r_j -> c_j r_j): for as many contractions
+if some failed on the exact model, for one more if all held (its ratio: the last one's); each is
+validated again, and the schedule with the most contractions held on the exact model is kept.
 
 Baseline (:meth:`EnduranceDesign.baseline`): constant ``reference_frequency_Hz`` (50 Hz), constant
 amplitude tuned by bisection on the exact model to just reach the target in the first
