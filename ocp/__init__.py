@@ -34,7 +34,8 @@
   ``forces_to_csv``, ``summary_to_json``, ``plot``); CLI ``neuromech design-endurance CONFIG.toml -o
   schedule.csv`` (:mod:`ocp.endurance_cli`).
 
-Modules: :mod:`ocp.targets`, :mod:`ocp.model` (the smoothed ON/OFF-pool surrogate built from
+Modules: :mod:`ocp.targets`, :mod:`ocp.contraction` and :mod:`ocp.endurance` (endurance),
+:mod:`ocp.model` (the smoothed ON/OFF-pool surrogate built from
 neuromech's step functions), :mod:`ocp.design` (multiple-shooting NLP, IPOPT, exact re-simulation),
 :mod:`ocp.cli`. ``ocp`` imports neuromech, never the reverse.
 """

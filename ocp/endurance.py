@@ -67,7 +67,7 @@ from neuromech.result import atomic_write_text, finish_figure
 from .contraction import AMPLITUDES, ContractionModel, ForceTables, Protocol, amplitude_limit, exact_plateaus
 
 OK_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-#: the held count is measured on at most this many contractions beyond the design's horizon check
+#: the most contractions a design may span (decision.n_max)
 MAX_CONTRACTIONS = 1000
 
 
@@ -173,7 +173,9 @@ class EnduranceResult:
         ax[0].plot(j, self.exact_N, "o-", label="designed, exact")
         ax[0].plot(j, self.predicted_N, "x--", label="designed, model")
         bj = np.arange(1, self.baseline["exact_N"].size + 1)
-        ax[0].plot(bj, self.baseline["exact_N"], "s-", label="baseline (constant), exact")
+        ax[0].plot(bj, self.baseline["exact_N"], "s-", label="baseline (constant, first reaches the target), exact")
+        cj = np.arange(1, self.baseline["best_constant_exact_N"].size + 1)
+        ax[0].plot(cj, self.baseline["best_constant_exact_N"], "d:", label="best constant amplitude, exact")
         ax[0].axhline(self.target_N, color="k", lw=0.8, label="target")
         ax[0].set_ylabel("plateau mean (N)")
         ax[0].legend(fontsize=8)
