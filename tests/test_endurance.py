@@ -88,7 +88,7 @@ def test_contraction_model_error_against_the_exact_model(solved):
     assert np.max(np.abs(pred / exact - 1)) < 0.15
 
 
-def test_outputs_and_cli(solved, tmp_path):
+def test_forces_csv_and_summary_json(solved, tmp_path):
     m, p, d, res = solved
     res.forces_to_csv(tmp_path / "f.csv")
     res.summary_to_json(tmp_path / "s.json")
@@ -137,3 +137,32 @@ def test_fatigue_off_is_refused(tmp_path):
     m = nm.Muscle.from_parameters(nm.load_preset("fusion_M1"))
     with pytest.raises(InputError, match="fatigue.enabled"):
         ocp.EnduranceDesign(m, nm.load_preset("fusion_M1"))
+
+
+def test_cli_writes_schedule_forces_summary_and_plot(tmp_path, capsys):
+    from neuromech.cli import main
+
+    cfg = _cfg(tmp_path, "[protocol]\non_s = 1.0\noff_s = 1.0\nsettle_s = 0.3\n[decision]\nn_max = 3\n"
+                         "[bounds]\nfrequency_Hz = [30.0, 70.0]\n[solver]\nfrequency_step_Hz = 20.0\nmax_groups = 20\n"
+                         "[baseline]\ngrid = 1\n")
+    out = tmp_path / "new" / "sched.csv"
+    assert main(["design-endurance", str(cfg), "-o", str(out), "--plot", str(tmp_path / "f.png")]) == 0
+    err = capsys.readouterr().err
+    assert "held" in err and "baseline" in err and "created folder" in err
+    rows = list(csv.DictReader(open(out)))
+    assert list(rows[0]) == ["contraction", "onset_s", "duration_s", "frequency_Hz", "intensity_mA"]
+    forces = list(csv.DictReader(open(tmp_path / "new" / "sched_forces.csv")))
+    assert len(forces) == len(rows)
+    s = json.load(open(tmp_path / "new" / "sched_summary.json"))
+    assert s["solves"] and all("status" in x for x in s["solves"])
+    assert (tmp_path / "f.png").stat().st_size > 0
+
+
+def test_cli_fatigue_off_is_a_one_line_error(tmp_path, capsys):
+    from neuromech.cli import main
+
+    cfg = tmp_path / "e.toml"
+    cfg.write_text('preset = "quadriceps"\n[fatigue]\nenabled = false\n')
+    assert main(["design-endurance", str(cfg), "-o", str(tmp_path / "o.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "fatigue.enabled" in err and len(err.splitlines()) == 1
