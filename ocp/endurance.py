@@ -131,6 +131,8 @@ class EnduranceResult:
             "baseline_frequency_Hz": b["frequency_Hz"],
             "held_best_constant_exact": b["best_constant_held"],
             "best_constant_amplitude": b["best_constant_amplitude"],
+            "held_best_constant_any_frequency_exact": b["best_constant_any_frequency_held"],
+            "best_constant_any_frequency_Hz": b["best_constant_any_frequency_Hz"],
             "gain_vs_baseline": (self.held_designed / b["held"] - 1.0) if b["held"] else None,
             "gain_vs_best_constant": ((self.held_designed / b["best_constant_held"] - 1.0)
                                       if b["best_constant_held"] else None),
@@ -146,7 +148,8 @@ class EnduranceResult:
             f"{len(self.solves)} solves, all {', '.join(sorted({s.status for s in self.solves}))}"
         return (f"held {self.held_designed} contractions (exact model) vs baseline "
                 f"{b['held']} (constant {b['frequency_Hz']:g} Hz, {b['amplitude']:.3g}), best constant "
-                f"{b['best_constant_held']}; target {self.target_N:.1f} N; {last}; "
+                f"{b['best_constant_held']} ({b['best_constant_any_frequency_held']} at "
+                f"{b['best_constant_any_frequency_Hz']:g} Hz); target {self.target_N:.1f} N; {last}; "
                 f"max model error {self.model_error.get('max_abs_rel', float('nan')) * 100:.1f} %")
 
     def to_csv(self, path) -> None:
@@ -205,7 +208,8 @@ class EnduranceDesign:
                  target_fraction: float = 0.30, reference_frequency_Hz: float = 50.0, n_max: int = 40,
                  amplitude: str = "intensity", amplitude_bounds=None, frequency_bounds_Hz=(10.0, 100.0),
                  margin: float = 0.01, max_iter: int = 500, frequency_step_Hz: float = 5.0,
-                 baseline_grid: int = 6, n_sub: int = 4, max_groups: int = 200, correction_rounds: int = 3):
+                 baseline_grid: int = 6, n_sub: int = 4, max_groups: int = 200, correction_rounds: int = 3,
+                 baseline_frequencies_Hz=()):
         if not fatigue_enabled(params):
             raise InputError("fatigue.enabled", "false", "true (an endurance design needs the fatigue model)")
         if amplitude not in AMPLITUDES:
@@ -234,6 +238,12 @@ class EnduranceDesign:
         self.n_sub = check_int("solver.n_sub", n_sub, 1, 100)
         self.max_groups = check_int("solver.max_groups", max_groups, 1, 100000)
         self.correction_rounds = check_int("solver.correction_rounds", correction_rounds, 0, 20)
+        fr = baseline_frequencies_Hz
+        if not (isinstance(fr, (list, tuple)) and len(fr) <= 50
+                and all(finite_real(x) and 1.0 / self.protocol.on_s <= x <= MAX_TRAIN_HZ for x in fr)):
+            raise InputError("baseline.frequencies_Hz", f"{fr!r} out of range",
+                             f"a list of at most 50 frequencies in [{1.0 / self.protocol.on_s:g}, {MAX_TRAIN_HZ:g}] Hz")
+        self.baseline_frequencies_Hz = tuple(float(x) for x in fr)
         self.muscle, self.params, self.amplitude = muscle, params, amplitude
         self.target_fraction, self.reference_frequency_Hz = float(target_fraction), float(reference_frequency_Hz)
         self.margin, self.frequency_step_Hz = float(margin), float(frequency_step_Hz)
@@ -281,8 +291,16 @@ class EnduranceDesign:
             h, Fa = self._held_exact(a, f, target_N)
             if h > best[0]:
                 best = (h, float(a), Fa)
-        return {"amplitude": float(amp), "frequency_Hz": f, "held": held, "exact_N": F,
-                "best_constant_held": best[0], "best_constant_amplitude": best[1], "best_constant_exact_N": best[2]}
+        out = {"amplitude": float(amp), "frequency_Hz": f, "held": held, "exact_N": F,
+               "best_constant_held": best[0], "best_constant_amplitude": best[1], "best_constant_exact_N": best[2]}
+        # a stronger baseline: the maximal amplitude at other constant frequencies
+        other = (best[0], f)
+        for fr in self.baseline_frequencies_Hz:
+            h, _ = self._held_exact(self.amplitude_bounds[1], fr, target_N)
+            if h > other[0]:
+                other = (h, float(fr))
+        out["best_constant_any_frequency_held"], out["best_constant_any_frequency_Hz"] = other
+        return out
 
     # ------------------------------------------------------------------ the NLP
     def _maxmin(self, fun, N, target_N, x0, v0, correction=None):

@@ -39,6 +39,7 @@ Config (TOML; every section optional but ``preset``; method and definitions in
     correction_rounds = 3              # re-solves with the exact/model ratios of the validated schedule
     [baseline]
     grid = 6                           # constant amplitudes tried for the best-constant baseline
+    frequencies_Hz = [70.0]            # also: the maximal amplitude at these constant frequencies
 
 ``--set KEY=VALUE`` overrides any dotted key (``decision.n_max=20``, ``protocol.off_s=10``).
 """
@@ -59,7 +60,7 @@ TOP_KEYS = ("description", "preset", "preset_file", "parameters", "fatigue", "pr
             "bounds", "solver", "baseline")
 SECTIONS = {"protocol": ("on_s", "off_s", "settle_s"), "target": ("fraction", "reference_frequency_Hz"),
             "decision": ("amplitude", "n_max"), "bounds": ("intensity_mA", "pulse_width_us", "frequency_Hz"),
-            "solver": ("margin", "max_iter", "max_groups", "n_sub", "frequency_step_Hz", "correction_rounds"), "baseline": ("grid",)}
+            "solver": ("margin", "max_iter", "max_groups", "n_sub", "frequency_step_Hz", "correction_rounds"), "baseline": ("grid", "frequencies_Hz")}
 
 
 def register(subparsers) -> None:
@@ -133,6 +134,8 @@ def build_endurance(raw: dict, base_dir: str | os.PathLike = "."):
             kw[k] = s[k]
     if "grid" in sec["baseline"]:
         kw["baseline_grid"] = sec["baseline"]["grid"]
+    if "frequencies_Hz" in sec["baseline"]:
+        kw["baseline_frequencies_Hz"] = sec["baseline"]["frequencies_Hz"]
     return EnduranceDesign(muscle, params, protocol, amplitude=amplitude, **kw)
 
 

@@ -18,7 +18,8 @@ from neuromech.recruitment import Stimulation, Train
 SMALL = {"fatigue.enabled": True,
          "anatomy.submuscles": [{"name": "Q", "n_units": 120, "mean_innervation_ratio": 1000.0}]}
 PROTOCOL = dict(on_s=2.0, off_s=2.0, settle_s=0.5)
-KW = dict(n_max=20, frequency_bounds_Hz=(20.0, 80.0), frequency_step_Hz=15.0, baseline_grid=2, max_groups=40)
+KW = dict(n_max=20, frequency_bounds_Hz=(20.0, 80.0), frequency_step_Hz=15.0, baseline_grid=2, max_groups=40,
+          baseline_frequencies_Hz=(70.0,))
 
 
 def _small():
@@ -71,6 +72,7 @@ def test_designed_schedule_beats_the_constant_baseline_on_the_exact_model(solved
     assert target <= first <= 1.05 * target
     assert res.held_designed >= 1.25 * b["held"]
     assert res.held_designed > b["best_constant_held"]
+    assert res.held_designed >= b["best_constant_any_frequency_held"]   # i_max at a constant 70 Hz
     # a failed solve is never the design: only at contraction counts it did not reach
     assert all(s.status in ocp.endurance.OK_STATUSES or s.n_contractions > res.held_designed for s in res.solves)
     assert res.solves and isinstance(res.solves[0].status, str)
@@ -116,6 +118,7 @@ def _cfg(tmp_path, extra=""):
     ("[protocol]\nsettle_s = 6.0\n", "protocol.settle_s"),
     ("[solver]\nbogus = 1\n", "solver"),
     ("[solver]\nmargin = \"a\"\n", "solver.margin"),
+    ("[baseline]\nfrequencies_Hz = [0.0]\n", "baseline.frequencies_Hz"),
 ])
 def test_bad_input_is_a_one_line_error_before_work(tmp_path, extra, field, capsys):
     from neuromech.cli import main
