@@ -91,11 +91,28 @@ class ContractionSchedule:
     def column(self) -> str:
         return "intensity_mA" if self.amplitude_name == "intensity" else "pulse_width_us"
 
-    def to_csv(self, path) -> None:
+    def column_info(self) -> list[dict]:
+        from neuromech.provenance import columns
+
+        return columns(("contraction", "onset_s", "duration_s", "frequency_Hz", self.column), {
+            "contraction": ("1", "contraction number, from 1"),
+            "onset_s": ("s", "first pulse of the contraction"),
+            "duration_s": ("s", "length of the contraction's pulse train (the on phase)"),
+            "frequency_Hz": ("Hz", "pulse frequency of the contraction"),
+            "intensity_mA": ("mA", "pulse intensity of the contraction (eq 4)"),
+            "pulse_width_us": ("us", "pulse width of the contraction (eq 3)")})
+
+    def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """One row per contraction, atomically; with ``sidecar`` its ``<stem>.json``
+        (:func:`neuromech.provenance.write_sidecar`'s keywords)."""
         lines = [f"contraction,onset_s,duration_s,frequency_Hz,{self.column}"]
         for j, row in enumerate(zip(self.onset_s, self.duration_s, self.frequency_Hz, self.amplitude)):
             lines.append(f"{j + 1}," + ",".join(f"{v:.12g}" for v in row))
         atomic_write_text(path, "\n".join(lines) + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            write_sidecar(path, self.column_info(), **provenance)
 
 
 @dataclass
@@ -152,15 +169,35 @@ class EnduranceResult:
                 f"{b['best_constant_any_frequency_Hz']:g} Hz); target {self.target_N:.1f} N; {last}; "
                 f"max model error {self.model_error.get('max_abs_rel', float('nan')) * 100:.1f} %")
 
-    def to_csv(self, path) -> None:
-        self.schedule.to_csv(path)
+    def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        """The schedule (:meth:`ContractionSchedule.to_csv`), its sidecar with the held counts."""
+        provenance["extra"] = {"held_designed_exact": self.held_designed,
+                               "held_baseline_exact": self.baseline["held"], **(provenance.get("extra") or {})}
+        self.schedule.to_csv(path, sidecar, **provenance)
 
-    def forces_to_csv(self, path) -> None:
-        lines = ["contraction,onset_s,target_N,predicted_N,exact_N,held"]
+    FORCE_COLUMNS = ("contraction", "onset_s", "target_N", "predicted_N", "exact_N", "held")
+
+    def forces_column_info(self) -> list[dict]:
+        from neuromech.provenance import columns
+
+        return columns(self.FORCE_COLUMNS, {
+            "contraction": ("1", "contraction number, from 1"),
+            "onset_s": ("s", "first pulse of the contraction"),
+            "target_N": ("N", "force the contraction must hold (a fraction of the fresh maximal force)"),
+            "predicted_N": ("N", "plateau mean of the contraction-level model (ocp.contraction)"),
+            "exact_N": ("N", "plateau mean of the exact model with fatigue (neuromech.simulate)"),
+            "held": ("1", "1 if exact_N >= target_N, else 0")})
+
+    def forces_to_csv(self, path, sidecar: bool = True, **provenance) -> None:
+        lines = [",".join(self.FORCE_COLUMNS)]
         for j in range(self.exact_N.size):
             lines.append(f"{j + 1},{self.schedule.onset_s[j]:.6g},{self.target_N:.6g},{self.predicted_N[j]:.6g},"
                          f"{self.exact_N[j]:.6g},{int(self.exact_N[j] >= self.target_N)}")
         atomic_write_text(path, "\n".join(lines) + "\n")
+        if sidecar:
+            from neuromech.provenance import write_sidecar
+
+            write_sidecar(path, self.forces_column_info(), **provenance)
 
     def summary_to_json(self, path) -> None:
         atomic_write_text(path, json.dumps(self.summary(), indent=2) + "\n")

@@ -155,12 +155,13 @@ def run(args) -> int:
                            {"CONFIG": args.config, **path_values(raw, base, ("preset_file",))})
     design = build_endurance(raw, base)
     res = design.solve()  # SolverError -> exit 1, nothing written
+    prov = dict(parameters=design.params, inputs={"CONFIG": args.config, **path_values(raw, base, ("preset_file",))})
     try:
         if plot is not None:
             res.plot(plot)
-        res.forces_to_csv(forces)
+        res.forces_to_csv(forces, **prov)
         res.summary_to_json(summary)
-        res.to_csv(out)
+        res.to_csv(out, **prov)
     except OSError as e:
         raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
     written = ", ".join(str(p) for p in (out, forces, summary, plot) if p is not None)

@@ -159,6 +159,12 @@ def test_cli_writes_schedule_forces_summary_and_plot(tmp_path, capsys):
     s = json.load(open(tmp_path / "new" / "sched_summary.json"))
     assert s["solves"] and all("status" in x for x in s["solves"])
     assert (tmp_path / "f.png").stat().st_size > 0
+    # both CSVs load untouched and have their JSON sidecar (units, config's sha256)
+    from sidecar_check import check_csv
+
+    check_csv(out, units={"onset_s": "s", "frequency_Hz": "Hz", "intensity_mA": "mA"}, inputs={"CONFIG": cfg})
+    check_csv(tmp_path / "new" / "sched_forces.csv", units={"target_N": "N", "exact_N": "N"}, inputs={"CONFIG": cfg})
+    assert json.load(open(tmp_path / "new" / "sched.json"))["held_designed_exact"] == s["held_designed_exact"]
 
 
 def test_cli_fatigue_off_is_a_one_line_error(tmp_path, capsys):
