@@ -45,6 +45,10 @@ except ModuleNotFoundError:  # pragma: no cover
 import neuromech as nm  # noqa: E402
 from neuromech import cli, errors  # noqa: E402
 
+# random overrides may set fatigue values with fatigue off: accepted with a NeuromechWarning (by
+# design, tests/test_fatigue.py checks it); here it is noise
+pytestmark = pytest.mark.filterwarnings("ignore::neuromech.errors.NeuromechWarning")
+
 # ----------------------------------------------------------------------------- profiles
 
 _COMMON = dict(deadline=None, database=None, suppress_health_check=list(HealthCheck), print_blob=True)
