@@ -62,13 +62,32 @@ def _run_reading(name: str, overrides: dict, presets: list, studies: list, out: 
     return res
 
 
+def markdown_table(allres: dict) -> str:
+    """The findings x readings table (1 = holds), one row a finding, the held counts last."""
+    names = list(allres)
+    keys = list(allres[names[0]]["findings"])
+    short = {n: f"R{j}" for j, n in enumerate(names)}
+    lines = ["| finding | " + " | ".join(short[n] for n in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for k in keys:
+        lines.append(f"| `{k}` | " + " | ".join(
+            ("1" if allres[n]["findings"].get(k) else "0") for n in names) + " |")
+    lines.append("| **held** | " + " | ".join(f"**{allres[n]['held']}**" for n in names) + " |")
+    legend = "\n".join(f"* {short[n]}: `{n}`" for n in names)
+    return legend + "\n\n" + "\n".join(lines) + "\n"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("study", nargs="?", default=str(DEFAULT_STUDY))
     ap.add_argument("-o", "--out", default="out/paper_readings")
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--table", action="store_true", help="print OUT/readings.json as a markdown table, run nothing")
     a = ap.parse_args(argv)
+    if a.table:
+        print(markdown_table(json.loads((Path(a.out) / "readings.json").read_text())))
+        return 0
     cfg = tomllib.loads(Path(a.study).read_text())
     readings = cfg["readings"]
     names = a.only or list(readings)
