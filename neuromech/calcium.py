@@ -54,6 +54,13 @@ def release_kernel(s: np.ndarray, tau_1_s: float, tau_2_s: float) -> np.ndarray:
     return np.where(s >= 0, (1.0 - np.exp(-sp / tau_1_s)) ** 5 * np.exp(-sp / tau_2_s), 0.0)
 
 
+def release_peak(tau_1_s: float, tau_2_s: float) -> float:
+    """max_s h(s) of eq 5 (dimensionless): at s* = tau_1 ln(1 + 5 tau_2 / tau_1), where
+    d/ds [(1 - e^{-s/tau_1})^5 e^{-s/tau_2}] = 0."""
+    s_star = tau_1_s * np.log1p(5.0 * tau_2_s / tau_1_s)
+    return float(release_kernel(np.array(s_star), tau_1_s, tau_2_s))
+
+
 def filter_rates(tau_1_s: float, tau_2_s: float) -> np.ndarray:
     """lambda_j = j/tau_1 + 1/tau_2 (1/s), j = 0..5."""
     return np.arange(6) / tau_1_s + 1.0 / tau_2_s

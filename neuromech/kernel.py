@@ -100,6 +100,7 @@ class KernelShape:
     rec_every: int    # record every this many steps
     exp_mode: str = "taylor"
     fatigue: bool = False
+    pi_c: str = "u_over_Uc"     # mechanics.pi_c (scheme.group_step_function)
 
     @property
     def n_rec(self) -> int:
@@ -118,7 +119,7 @@ def generate_source(shape: KernelShape, name: str) -> str:
     N, E, M, RE = shape.n_cap, shape.e_cap, shape.m_steps, shape.rec_every
     NR = len(shape.record)
     NS = len(shape.state_rows)
-    gs = scheme.group_step_function(exp_mode=shape.exp_mode, fatigue=shape.fatigue)
+    gs = scheme.group_step_function(exp_mode=shape.exp_mode, fatigue=shape.fatigue, pi_c=shape.pi_c)
     pre = scheme.muscle_pre_function()
     post = scheme.muscle_post_function()
     ntp = gs.size1_in(5)

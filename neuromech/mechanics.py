@@ -9,6 +9,10 @@ Readings of the paper (docs/model.md):
 * eq 23, source term: Pi_c,i = u_i / U_c,i, so ``alpha_i k_max,i(t) Pi_c,i U_c,i = alpha_i k_max,i
   f_l(eps) u_i``: a unit held active converges to ``k_max,i f_l`` and ``F_max,i f_l`` (Bestel-Sorine
   steady state).
+  Alternative (``mechanics.pi_c = "normalised_saturating"``, docs/paper-fidelity.md, A3 c): the
+  release normalised to a single spike's peak and saturating at 1, ``Pi_c,i = min(1, (u_i - U_r,i) /
+  (R_i h_peak,i))`` (:func:`pi_c_normalised_saturating`); the source is then ``alpha_i k_max,i f_l
+  U_c,i Pi_c,i`` and a fused unit's force falls as summation raises the decay rate u_i.
 * eq 23, velocity term of unit i: ``omega(F_c,i) k_c,i L_c0 eps_dot`` with the unit's own k_c,i,
   so that the sum over units is the whole-muscle El Makssoud term ``k_c L_c0 eps_dot``.
 * eq 22: rest strain ``eps_c^0 = (L_c^0 - L_c0) / L_c0``; eq 21 is driven by ``F_c`` and
@@ -91,6 +95,12 @@ EXACT = Switches()
 def force_length(eps, b):
     """f_l(eps_c) = exp(-eps_c^2 / b) (eq 25)."""
     return ca.exp(-eps * eps / b)
+
+
+def pi_c_normalised_saturating(u, U_r, inv_R_h_peak):
+    """Pi_c,i = min(1, (u - U_r) / (R h_peak)) (the "normalised_saturating" reading of eq 23;
+    ``inv_R_h_peak`` = 1 / (R h_peak), :func:`neuromech.calcium.release_peak`); numpy or CasADi."""
+    return ca.fmin(1.0, ca.fmax(0.0, (u - U_r) * inv_R_h_peak))
 
 
 def unit_linear_form(u, alpha_u, F, fl, eps_dot, abs_eps_dot, k_max_i, F_max_i, mp: MechanicsParams,

@@ -31,6 +31,8 @@ TYPES = ("S", "FR", "FI", "FF")
 INF = math.inf
 #: Values of ``anatomy.innervation_profile`` (see :mod:`neuromech.anatomy`).
 INNERVATION_PROFILES = ("exponential", "caillet")
+#: Values of ``mechanics.pi_c`` (eq 23's Pi_c,i, see :mod:`neuromech.mechanics`; docs/paper-fidelity.md).
+PI_C_READINGS = ("u_over_Uc", "normalised_saturating")
 
 
 @dataclass(frozen=True)
@@ -133,6 +135,7 @@ def _schema() -> dict[str, Field]:
         "mechanics.a": _nonneg("velocity contribution (eq 23)", hi=1e3),
         "mechanics.b": _pos("force-length scale (eq 25)", hi=1e3),
         "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)", hi=1e3),
+        "mechanics.pi_c": Field(str, choices=PI_C_READINGS, doc="reading of eq 23's Pi_c,i (default u_over_Uc)"),
         # eq 1 increases along the pool (the size principle) only while a <= e RR (d/dx of
         # a x (RR/a)^x at x = 1 >= 0); checked against RR in validate(); e * 99 is the widest
         "voluntary.a": _pos("slope of the threshold function (eq 1), <= e RR_percent", hi=VOLUNTARY_A_MAX),
@@ -193,7 +196,7 @@ SCHEMA: dict[str, Field] = _schema()
 #: Keys a parameter set may leave out (the code has a default or an alternative for them).
 OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervation_ratio",
                        "anatomy.innervation_ratio_range", "anatomy.innervation_profile",
-                       "twitch.scale_by_fibres", "simulation.dt_s", "reconstruction.drive_offset_Hz",
+                       "twitch.scale_by_fibres", "mechanics.pi_c", "simulation.dt_s", "reconstruction.drive_offset_Hz",
                        "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz",
                        "fatigue.enabled",
                        *(f"fatigue.{t}.{k}" for t in TYPES for k in ("fatigue_per_discharge",

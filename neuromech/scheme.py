@@ -30,6 +30,8 @@ from . import mechanics as mech
 
 #: Parameters shared by every unit of a type (d_j = exp(-lambda_j dt): the calcium filter decays).
 TYPE_PARAMS = ("d0", "d1", "d2", "d3", "d4", "d5", "U_r", "R", "U_c", "relaxed_tol")
+#: Appended to the type table (after the fatigue constants) with ``mechanics.pi_c = "normalised_saturating"``.
+PI_C_TYPE_PARAMS = ("inv_R_h_peak",)
 #: Muscle parameters (kernel input), in this order. F_max, k_max: the muscle's maxima.
 MUSCLE_PARAMS = ("k_s1", "lam", "m", "L_c0", "eps0", "a", "b", "omega_thr", "dt", "F_max", "k_max")
 #: Muscle state, in this order: strain, strain rate, tendon force, its rate, muscle force F_c.
@@ -169,8 +171,19 @@ def unit_exact_step(k, F, r, s_k, s_F, cc, dt, exp_mode: str = "exact"):
     return k1, F1, x
 
 
+def active_fraction(u0, u1, U_c):
+    """The fraction of a step (u linear over it) during which u >= U_c (eq 6), as in :func:`active_integral`."""
+    on0, on1 = u0 >= U_c, u1 >= U_c
+    d = u1 - u0
+    theta = (U_c - u0) / ca.if_else(d == 0, 1.0, d)
+    lo = ca.if_else(on0, 0.0, ca.if_else(on1, theta, 0.0))
+    hi = ca.if_else(on1, 1.0, ca.if_else(on0, theta, 0.0))
+    return hi - lo
+
+
 def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor",
-                        activation_width: float | None = None, fatigue: bool = False) -> ca.Function:
+                        activation_width: float | None = None, fatigue: bool = False,
+                        pi_c: str = "u_over_Uc") -> ca.Function:
     """One step of one unit or lumped group of fibre share ``w``.
 
     State: c (6 calcium filters, eq 5), u (calcium at t_n), k, F. A spike arriving inside the
@@ -181,7 +194,10 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     the width of the rounded eq-6 switch as a fraction of U_c (:func:`active_integral_smooth`).
     ``fatigue=True``: the unit also carries its fatigue state f (:mod:`neuromech.fatigue`), an
     extra last input ``f`` and output ``f1``; ``tp`` then ends with ``fatigue.TYPE_PARAMS``; the
-    capacity (1 - f) at mid-step scales the unit's shares of F_max and k_max. In "taylor" mode the
+    capacity (1 - f) at mid-step scales the unit's shares of F_max and k_max. ``pi_c``: the reading
+    of eq 23's Pi_c,i (``mechanics.pi_c``); "normalised_saturating" takes the source's alpha Pi_c U_c
+    as (active fraction of the step) x U_c x Pi_c(u at mid-step) and needs ``PI_C_TYPE_PARAMS`` at
+    the end of ``tp`` (no smoothed version: ``activation_width`` must be None). In "taylor" mode the
     fatigue step's x = (a q + b) dt must stay <= FATIGUE_X_MAX (:func:`neuromech.fatigue.max_step_x`
     bounds it from the trains before a run).
     """
@@ -190,17 +206,23 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     k = ca.SX.sym("k")
     F = ca.SX.sym("F")
     w = ca.SX.sym("w")
-    tpv = ca.SX.sym("tp", len(TYPE_PARAMS) + (len(fat.TYPE_PARAMS) if fatigue else 0))
+    pi_names = PI_C_TYPE_PARAMS if pi_c == "normalised_saturating" else ()
+    if pi_c not in ("u_over_Uc", "normalised_saturating") or (pi_names and activation_width is not None):
+        raise ValueError(f"pi_c {pi_c!r} (with activation_width {activation_width!r})")
+    tpv = ca.SX.sym("tp", len(TYPE_PARAMS) + (len(fat.TYPE_PARAMS) if fatigue else 0) + len(pi_names))
     mid = ca.SX.sym("mid", len(MID))
     mpv = ca.SX.sym("mp", len(MUSCLE_PARAMS))
-    g = dict(zip(TYPE_PARAMS + (fat.TYPE_PARAMS if fatigue else ()), ca.vertsplit(tpv)))
+    g = dict(zip(TYPE_PARAMS + (fat.TYPE_PARAMS if fatigue else ()) + pi_names, ca.vertsplit(tpv)))
     m = dict(zip(MID, ca.vertsplit(mid)))
     mp, dt = _mp_from(mpv)
     mpd = dict(zip(MUSCLE_PARAMS, ca.vertsplit(mpv)))
     decay = ca.vertcat(*[g[f"d{j}"] for j in range(6)])
     c1 = c * decay                                        # eq 5, exact
     u1 = cal.calcium_from_filters(ca.sum1(c1), g["U_r"], g["R"])
-    if activation_width is None:
+    if pi_names:   # alpha Pi_c U_c, the alternative reading (mechanics.pi_c_normalised_saturating)
+        alpha_u = active_fraction(u0, u1, g["U_c"]) * g["U_c"] * mech.pi_c_normalised_saturating(
+            0.5 * (u0 + u1), g["U_r"], g["inv_R_h_peak"])
+    elif activation_width is None:
         alpha_u = active_integral(u0, u1, g["U_c"])       # eq 6, step average
     else:
         alpha_u = active_integral_smooth(u0, u1, g["U_c"], activation_width * g["U_c"])

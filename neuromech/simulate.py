@@ -86,7 +86,17 @@ def _type_table(params: Parameters, dt: float) -> np.ndarray:
         d = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * dt)
         rows.append(np.concatenate([d, [ct.U_r, ct.R, ct.U_c, tol]]))
     table = np.array(rows)
-    return np.hstack([table, fat.type_constants(params)]) if fat.enabled(params) else table
+    if fat.enabled(params):
+        table = np.hstack([table, fat.type_constants(params)])
+    if pi_c_reading(params) == "normalised_saturating":   # scheme.PI_C_TYPE_PARAMS
+        peak = [1.0 / (ct.R * cal.release_peak(ct.tau_1_s, ct.tau_2_s)) for ct in cal.calcium_types(params)]
+        table = np.hstack([table, np.array(peak)[:, None]])
+    return table
+
+
+def pi_c_reading(params: Parameters) -> str:
+    """``mechanics.pi_c`` (optional; default "u_over_Uc", docs/model.md)."""
+    return params["mechanics"].get("pi_c", "u_over_Uc")
 
 
 class _Events:
@@ -238,6 +248,9 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     if solver != "kernel" or solver_options:   # issue 16: CasADi's integrators
         from .integrators import dispatch
 
+        if pi_c_reading(params) != "u_over_Uc":
+            raise InputError("mechanics.pi_c", f"{pi_c_reading(params)!r} with solver {solver!r}",
+                             "'u_over_Uc' (the other readings: solver 'kernel' only)")
         return dispatch(muscle, spikes, params, duration_s, dt_s, output_dt_s, lump, per_unit, solver, solver_options)
     t_wall = time.perf_counter()
     for name, flag in (("lump", lump), ("per_unit", per_unit)):
@@ -277,7 +290,7 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
     if fatigue and fat.max_step_x(params, groups.type_index, _min_isi(groups.spikes), dt) > scheme.FATIGUE_X_MAX:
         modes = ("exact",)   # the fatigue step's cubic phi_1 could leave its range: libm's exp throughout
     for exp_mode in modes:
-        shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode, fatigue)
+        shape = kernel.KernelShape(n_cap, e_cap, M, rec_every, exp_mode, fatigue, pi_c_reading(params))
         f = kernel.get_kernel(shape)
         t_built = time.perf_counter()
         records, unit, xmax = _run_chunks(f, shape, X0, rest_state(params), W, TP, mp, ts,

@@ -22,3 +22,35 @@ def test_markdown_table_counts():
            "b": {"findings": {"s:x": True, "s:y": True}, "held": 2}}
     t = markdown_table(res)
     assert "| `s:y` | 0 | 1 |" in t and "| **held** | **1** | **2** |" in t and "* R1: `b`" in t
+
+
+def test_pi_c_normalised_saturating_option():
+    """mechanics.pi_c = "normalised_saturating" (docs/paper-fidelity.md, A3 c): slow units give
+    less force at 100 Hz than at 50 Hz (the paper's Fig 9 text), the default is unchanged, the
+    CasADi integrators refuse it, a bad value is refused."""
+    import numpy as np
+    import pytest
+
+    from neuromech.anatomy import Muscle
+    from neuromech.calcium import release_kernel, release_peak
+    from neuromech.errors import InputError
+    from neuromech.studies.fusion import run_tetanus, tetanus_stats
+
+    s = np.linspace(0, 0.2, 200001)
+    assert release_peak(0.004, 0.020) == pytest.approx(release_kernel(s, 0.004, 0.020).max(), rel=1e-9)
+    base = load_preset("fusion_M1")
+    alt = base.override({"mechanics.pi_c": "normalised_saturating"})
+    m = Muscle.from_parameters(base)
+    st = {(name, f): tetanus_stats(run_tetanus(m, p, f, duration_s=1.0), m, 0.5, 1.0)
+          for name, p in (("base", base), ("alt", alt)) for f in (50.0, 100.0)}
+    cap = lambda k, typ: st[k]["per_type_fraction_of_capacity"][typ]  # noqa: E731
+    for typ in ("S", "FR"):
+        assert cap(("alt", 50.0), typ) > cap(("alt", 100.0), typ) + 0.1      # measured 0.62 / 0.38 (S)
+        assert cap(("base", 100.0), typ) > 0.99                               # ours: fused at F_max f_l
+    assert st[("base", 100.0)]["plateau_mean_N"] > 0.99 * 300.0   # ours: F_max f_l (1 s run: 297.9 N)
+    with pytest.raises(InputError, match="mechanics.pi_c"):
+        from neuromech.simulate import simulate
+        from neuromech.studies.fusion import tetanus_spikes
+        simulate(m, tetanus_spikes(m, alt, 50.0, 0.1), alt, 0.1, solver="cvodes")
+    with pytest.raises(InputError):
+        base.override({"mechanics.pi_c": "u"})
