@@ -11,8 +11,10 @@ holds, per reading, every finding (True/False), the held count, and the guards:
 * the table values: each study's ``parameters`` record equals the preset's table value except the
   reading's own overrides (checked: no other key changed).
 
-The decomposed-data guards (TA_35_D, GM_30 correlations) use the ``tibialis_caillet`` preset, which no
-reading here touches, so they are unchanged by construction (docs/paper-fidelity.md).
+The decomposed-data guards (TA_35_D >= 0.95, GM_30 >= 0.90: Pearson r of the force predicted from the
+recorded trains, ``reconstruction.predict_force`` on ``tibialis_caillet``, against the recorded
+force; GM_30 on 0-36 s) touch ``tibialis_caillet``, which only a reading listing it changes:
+``--real-data NAME ...`` computes them for the named readings' overrides (needs ../shared/data).
 One process per reading (the wrap is per process), ``--workers`` at a time (default 1).
 """
 from __future__ import annotations
@@ -62,6 +64,32 @@ def _run_reading(name: str, overrides: dict, presets: list, studies: list, out: 
     return res
 
 
+def real_data_guard(overrides: dict) -> dict:
+    """r(predicted, recorded force) for TA_35_D (whole record) and GM_30 (0-36 s), and the peak
+    predicted force, under ``overrides`` of ``tibialis_caillet``."""
+    import numpy as np
+
+    from neuromech.loaders import load_decomposed_mat
+    from neuromech.parameters import load_preset
+    from neuromech.reconstruction import predict_force, recording_trains
+
+    from .real_data import DATA, force_N
+
+    p = load_preset("tibialis_caillet").override(overrides) if overrides else load_preset("tibialis_caillet")
+    out = {}
+    for name, window, plateau in (("TA_35_D", None, 35.0), ("GM_30", 36.0, 30.0)):
+        rec = load_decomposed_mat(DATA / f"{name}.mat")
+        trains = recording_trains(rec)
+        T = rec.duration_s if window is None else window
+        if window is not None:
+            trains = [x[x < window] for x in trains]
+        t, f = force_N(name, plateau)
+        res, _ = predict_force(trains, p, T, output_dt_s=0.01)
+        ref = np.interp(res.time_s, t, f)
+        out[name] = {"r": float(np.corrcoef(ref, res.force_N)[0, 1]), "peak_N": float(res.force_N.max())}
+    return out
+
+
 def markdown_table(allres: dict) -> str:
     """The findings x readings table (1 = holds), one row a finding, the held counts last."""
     names = list(allres)
@@ -84,7 +112,16 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--table", action="store_true", help="print OUT/readings.json as a markdown table, run nothing")
+    ap.add_argument("--real-data", nargs="*", metavar="NAME", help="only the decomposed-data guards of these readings")
     a = ap.parse_args(argv)
+    if a.real_data is not None:
+        cfg = tomllib.loads(Path(a.study).read_text())
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        res = {n: real_data_guard(cfg["readings"][n].get("overrides", {})) for n in (a.real_data or ["baseline"])}
+        (Path(a.out) / "real_data_guard.json").write_text(json.dumps(res, indent=1) + "\n")
+        for n, r in res.items():
+            print(n, {k: round(v["r"], 4) for k, v in r.items()})
+        return 0
     if a.table:
         print(markdown_table(json.loads((Path(a.out) / "readings.json").read_text())))
         return 0
