@@ -100,12 +100,6 @@ def step(f0, q, a, b, dt, phi_1):
     return f0 + (a * q - (a * q + b) * f0) * dt * phi_1(x), x
 
 
-def peak_release(tau_1_s: float, tau_2_s: float) -> float:
-    """max_s h(s) of eq 5's kernel, in closed form: h' = 0 where e^(-s/tau_1) = tau_1 / (5 tau_2 + tau_1)."""
-    e = tau_1_s / (5.0 * tau_2_s + tau_1_s)
-    return float((1.0 - e) ** 5 * e ** (tau_1_s / tau_2_s))
-
-
 def release_bound(min_isi_s: float, tau_1_s: float, tau_2_s: float) -> float:
     """An upper bound of q(t) = sum_k h(t - t_k) for a train whose discharges are at least
     ``min_isi_s`` apart: the newest one gives at most max h, the j-th before it at most
@@ -113,7 +107,7 @@ def release_bound(min_isi_s: float, tau_1_s: float, tau_2_s: float) -> float:
     if min_isi_s <= 0.0:
         return math.inf
     d = min_isi_s / tau_2_s
-    return peak_release(tau_1_s, tau_2_s) + math.exp(-d) / -math.expm1(-d)
+    return cal.release_peak(tau_1_s, tau_2_s) + math.exp(-d) / -math.expm1(-d)
 
 
 def max_step_x(params: Parameters, type_index: np.ndarray, min_isi_s: np.ndarray, dt_s: float) -> float:
@@ -126,7 +120,7 @@ def max_step_x(params: Parameters, type_index: np.ndarray, min_isi_s: np.ndarray
     for ti in np.unique(type_index):
         isi = float(np.min(min_isi_s[type_index == ti]))
         q = release_bound(isi, cts[ti].tau_1_s, cts[ti].tau_2_s) if math.isfinite(isi) else \
-            peak_release(cts[ti].tau_1_s, cts[ti].tau_2_s)
+            cal.release_peak(cts[ti].tau_1_s, cts[ti].tau_2_s)
         x = max(x, (consts[ti, 0] * q + consts[ti, 1]) * dt_s)
     return x
 

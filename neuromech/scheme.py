@@ -119,14 +119,21 @@ def active_integral(u0, u1, U_c):
 
     The active part of the step is [lo, hi] (fractions of dt) with u(lo), u(hi) its end values.
     """
+    on0, on1, lo, hi = _active_span(u0, u1, U_c)
+    u_lo = ca.if_else(on0, u0, U_c)
+    u_hi = ca.if_else(on1, u1, U_c)
+    return (hi - lo) * 0.5 * (u_lo + u_hi)
+
+
+def _active_span(u0, u1, U_c):
+    """(u0 >= U_c, u1 >= U_c, lo, hi): the active part [lo, hi] of a step (fractions of dt), u
+    linear over it (eq 6)."""
     on0, on1 = u0 >= U_c, u1 >= U_c
     d = u1 - u0
     theta = (U_c - u0) / ca.if_else(d == 0, 1.0, d)  # crossing instant; used only when it exists
     lo = ca.if_else(on0, 0.0, ca.if_else(on1, theta, 0.0))
     hi = ca.if_else(on1, 1.0, ca.if_else(on0, theta, 0.0))
-    u_lo = ca.if_else(on0, u0, U_c)
-    u_hi = ca.if_else(on1, u1, U_c)
-    return (hi - lo) * 0.5 * (u_lo + u_hi)
+    return on0, on1, lo, hi
 
 
 def _smooth_primitive(x, U_c, w):
@@ -173,11 +180,7 @@ def unit_exact_step(k, F, r, s_k, s_F, cc, dt, exp_mode: str = "exact"):
 
 def active_fraction(u0, u1, U_c):
     """The fraction of a step (u linear over it) during which u >= U_c (eq 6), as in :func:`active_integral`."""
-    on0, on1 = u0 >= U_c, u1 >= U_c
-    d = u1 - u0
-    theta = (U_c - u0) / ca.if_else(d == 0, 1.0, d)
-    lo = ca.if_else(on0, 0.0, ca.if_else(on1, theta, 0.0))
-    hi = ca.if_else(on1, 1.0, ca.if_else(on0, theta, 0.0))
+    _, _, lo, hi = _active_span(u0, u1, U_c)
     return hi - lo
 
 

@@ -266,7 +266,7 @@ def test_config_fatigue_section_cli(tmp_path, capsys):
 def test_release_bound_bounds_the_release_of_any_train_so_spaced():
     ct = cal.calcium_types(nm.load_preset("fusion_M1"))[3]   # FF: the fastest decay
     s = np.linspace(0.0, 0.1, 100001)
-    assert fat.peak_release(ct.tau_1_s, ct.tau_2_s) == pytest.approx(
+    assert cal.release_peak(ct.tau_1_s, ct.tau_2_s) == pytest.approx(
         cal.release_kernel(s, ct.tau_1_s, ct.tau_2_s).max(), rel=1e-7)   # the grid max is a little below
     rng = np.random.default_rng(1)
     for isi in (0.002, 0.005, 0.02):
