@@ -263,7 +263,7 @@ def _cmd_simulate(args) -> int:
         raise InputError("--model", f"unknown model {args.model!r}", ", ".join(MODELS))
     from .integrators import SOLVERS
 
-    if args.solver not in SOLVERS:
+    if args.solver is not None and args.solver not in SOLVERS:
         raise InputError("--solver", f"unknown solver {args.solver!r}", ", ".join(SOLVERS))
     if args.force and args.solver == "kernel":
         raise InputError("--force", "lifts the CasADi solvers' size limit; the kernel has none",
@@ -278,6 +278,9 @@ def _cmd_simulate(args) -> int:
     inputs = {"CONFIG": args.config, **config_input_files(args.config, args.set or ())}
     t0 = time.perf_counter()
     cfg = load_config(args.config, args.set or ())
+    if args.force and args.solver is None and cfg.simulation.solver == "kernel":
+        raise InputError("--force", "lifts the CasADi solvers' size limit; the kernel has none",
+                         "with --solver " + "|".join(SOLVERS[1:]) + " (or simulation.solver)")
     result = cfg.run(args.model, args.solver, {"force": True} if args.force else None)
     wall = time.perf_counter() - t0
 
@@ -419,9 +422,10 @@ def build_parser(plugins: bool = True) -> argparse.ArgumentParser:
                    help="override a config key (input.*, simulation.*, preset, preset_file) or a "
                         "parameter (e.g. mechanics.F_max_N=350); repeatable; values are TOML")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
-    s.add_argument("--solver", default="kernel", metavar="kernel|cvodes|idas|collocation",
+    s.add_argument("--solver", metavar="kernel|cvodes|idas|collocation",
                    help="the hill model's integrator: the compiled fixed-step kernel, or one of "
-                        "CasADi's (small muscles or lumped pools; docs/solvers.md)")
+                        "CasADi's (small muscles or lumped pools; docs/solvers.md); overrides "
+                        "simulation.solver (default: the config's, else kernel)")
     s.add_argument("--force", action="store_true",
                    help="run a CasADi solver past its size limit (groups, estimated time)")
     s.add_argument("--emgfile", metavar="TRAINS.json",

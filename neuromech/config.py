@@ -24,6 +24,8 @@ Layout (every section but ``[input]`` and ``[simulation]`` is optional)::
     output_dt_s = 1.0e-3               # s, spacing of the output samples (a multiple of dt_s)
     model = "hill"                     # or "twitch"
     lump = true                        # integrate units sharing a train as one group
+    solver = "kernel"                  # the hill model's integrator: "kernel" | "cvodes" | "idas" |
+                                       # "collocation" (neuromech.integrators; CLI --solver overrides)
 
 Input kinds (times in s, intensities in mA, pulse widths in us, drives in % MVC):
 
@@ -52,7 +54,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -102,7 +104,7 @@ SPIKE_FORMATS = ("auto", "csv", "mat", "emgfile", "openhdemg-otb", "openhdemg-de
 UNIT_ORDERS = ("first_discharge", "file")
 #: Default duration of a spike-CSV run past its last spike, s (a .mat recording gives its own length).
 SPIKE_CSV_TAIL_S = 1.0
-SIMULATION_KEYS = ("duration_s", "dt_s", "output_dt_s", "model", "lump")
+SIMULATION_KEYS = ("duration_s", "dt_s", "output_dt_s", "model", "lump", "solver")
 #: Config keys whose value is a file path: relative ones resolve against the config's folder,
 #: but against the working directory when given with ``--set`` (the user typed them there).
 PATH_KEYS = ("preset_file", "input.pulses_csv", "input.drive_csv", "input.path")
@@ -256,6 +258,7 @@ class SimulationSettings:
     output_dt_s: float
     model: str = "hill"
     lump: bool = True
+    solver: str = "kernel"     # the hill model's integrator (neuromech.integrators.SOLVERS)
 
 
 def _settings(raw: Mapping, params: Parameters) -> SimulationSettings:
@@ -263,9 +266,15 @@ def _settings(raw: Mapping, params: Parameters) -> SimulationSettings:
     check_keys("simulation", sim, SIMULATION_KEYS)
     vals = {k: _SIM_FIELDS[k].check(f"simulation.{k}", sim[k]) for k in _SIM_FIELDS if k in sim}
     model = _choice("simulation.model", sim.get("model", "hill"), MODELS)
+    from .integrators import SOLVERS
+
+    solver = _choice("simulation.solver", sim.get("solver", "kernel"), SOLVERS)
+    if solver != "kernel" and model != "hill":
+        raise InputError("simulation.solver", f"{solver!r} with the {model} model",
+                         "kernel (the solvers integrate the hill model)")
     dt = vals.get("dt_s", params["simulation"]["dt_s"])
     return SimulationSettings(vals.get("duration_s"), float(dt), float(vals.get("output_dt_s", 1e-3)),
-                              model, bool(vals.get("lump", True)))
+                              model, bool(vals.get("lump", True)), solver)
 
 
 # ----------------------------------------------------------------------------- input
@@ -476,8 +485,7 @@ class SimulationConfig:
         if kind == "spike_trains":
             spikes = self._load_spikes(muscle)
             if sim.duration_s is None and self.recording is None:   # a spike CSV: let the last twitch relax
-                self.simulation = sim = SimulationSettings(spikes.last_time() + SPIKE_CSV_TAIL_S, sim.dt_s,
-                                                           sim.output_dt_s, sim.model, sim.lump)
+                self.simulation = sim = replace(sim, duration_s=spikes.last_time() + SPIKE_CSV_TAIL_S)
             if sim.duration_s is None:
                 rec = self.recording
                 if rec.duration_s <= 0:
@@ -487,8 +495,7 @@ class SimulationConfig:
                     raise InputError("simulation.duration_s", f"missing: the recording's {rec.duration_s:g} s "
                                      f"(ref_signal) ends before its last discharge at {spikes.last_time():g} s",
                                      "give simulation.duration_s (a wrong fsamp or ref_signal?)")
-                sim = self.simulation = SimulationSettings(rec.duration_s, sim.dt_s, sim.output_dt_s,
-                                                           sim.model, sim.lump)
+                sim = self.simulation = replace(sim, duration_s=rec.duration_s)
         elif sim.duration_s is None:
             raise InputError("simulation.duration_s", "missing", "a time > 0 s")
         _check_grid(sim)
@@ -534,16 +541,20 @@ class SimulationConfig:
         # the recorded units become pool units 1..m (the smallest, recruited first); the rest stay silent
         return SpikeTrains.from_lists([rec.spikes.unit(i) for i in range(m)], n_units=n, field=str(path))
 
-    def run(self, model: str | None = None, solver: str = "kernel", solver_options: dict | None = None) -> Result:
+    def run(self, model: str | None = None, solver: str | None = None, solver_options: dict | None = None) -> Result:
         """Simulate with the config's model, or ``model`` ("hill" | "twitch"); returns the Result.
-        ``solver``/``solver_options``: the hill model's integrator (:func:`neuromech.simulate.simulate`)."""
+        ``solver``/``solver_options``: the hill model's integrator (:func:`neuromech.simulate.simulate`;
+        default: the config's ``simulation.solver``, else "kernel")."""
         model = _choice("--model", model, MODELS) if model is not None else self.simulation.model
+        where = "--solver" if solver is not None else "simulation.solver"
+        if solver is None:
+            solver = self.simulation.solver
         if solver != "kernel" or solver_options:   # before any spike is generated
             from .integrators import check_no_fatigue, check_solver
 
             check_solver(solver)
             if model != "hill":
-                raise InputError("--solver", f"{solver!r} with the {model} model", "kernel (solvers integrate the hill model)")
+                raise InputError(where, f"{solver!r} with the {model} model", "kernel (solvers integrate the hill model)")
             check_no_fatigue(self.params, solver)
         elif model == "hill":   # before any spike is generated; the twitch model has no strain step
             from .simulate import check_stability

@@ -278,6 +278,9 @@ BAD = [
     (STIM.replace("intensity_mA = 3.15", 'intensity_mA = "high"'), [], "input.trains[0].intensity_mA"),
     (STIM.replace("frequency_Hz = 50.0, ", ""), [], "input.trains[0].frequency_Hz"),
     (STIM, ["simulation.model=fem"], "simulation.model"),
+    (STIM, ['simulation.solver="rk4"'], "simulation.solver"),
+    (STIM, ["simulation.solver=1"], "simulation.solver"),
+    (STIM, ['simulation.solver="cvodes"', 'simulation.model="twitch"'], "simulation.solver"),
     (STIM, ["nope=1"], "--set nope"),
     (STIM, ["simulation=1"], "--set simulation"),
 ]
@@ -311,3 +314,15 @@ def test_set_paths_resolve_against_the_working_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(work)
     cfg = load_config(p, ["input.path=s.csv"])  # on the command line: relative to the cwd
     assert cfg.input["path"] == work / "s.csv"
+
+
+def test_simulation_solver_key(tmp_path):
+    """simulation.solver: the hill model's integrator, default kernel; a bad value is one line."""
+    p = write(tmp_path, "c.toml", STIM)
+    assert load_config(p).simulation.solver == "kernel"
+    assert load_config(p, ['simulation.solver="idas"']).simulation.solver == "idas"
+    msg = raises("simulation.solver", load_config, p, ['simulation.solver="rk4"'])
+    assert msg == "simulation.solver: unknown value 'rk4' (allowed: kernel, cvodes, idas, collocation)"
+    msg = raises("simulation.solver", load_config, p, ['simulation.solver="cvodes"', 'simulation.model="twitch"'])
+    assert msg == ("simulation.solver: 'cvodes' with the twitch model "
+                   "(allowed: kernel (the solvers integrate the hill model))")

@@ -169,3 +169,29 @@ def test_cli_solver(tmp_path, capsys):
         "(allowed: false, or solver 'kernel')")
     code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "g.csv"), "--force"])
     assert code == 2 and "--force: lifts the CasADi solvers' size limit" in capsys.readouterr().err
+
+
+def test_config_solver_key_and_cli_override(tmp_path, capsys):
+    """[simulation] solver picks the integrator; --solver on the command line overrides it."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(FUSION.read_text().replace("[simulation]", '[simulation]\nsolver = "cvodes"', 1))
+    assert load_config(cfg, ()).simulation.solver == "cvodes"
+    short = ["--set", "simulation.duration_s=0.2"]
+    assert cli.main(["simulate", str(cfg), "-o", str(tmp_path / "a.csv"), *short]) == 0
+    assert "hill model (cvodes)" in capsys.readouterr().err
+    assert cli.main(["simulate", str(cfg), "-o", str(tmp_path / "b.csv"), *short, "--solver", "kernel"]) == 0
+    err = capsys.readouterr().err
+    assert "hill model (" not in err and "hill model" in err
+    a, b = (np.genfromtxt(tmp_path / f, delimiter=",", names=True) for f in ("a.csv", "b.csv"))
+    assert nrmse(b["force_N"], a["force_N"]) < 1e-3
+    # --force goes with the config's CasADi solver; with the kernel (default or chosen) it is refused
+    assert cli.main(["simulate", str(cfg), "-o", str(tmp_path / "c.csv"), *short, "--force"]) == 0
+    capsys.readouterr()
+    code = cli.main(["simulate", str(FUSION), "-o", str(tmp_path / "d.csv"), *short, "--force"])
+    assert code == 2 and "--force: lifts the CasADi solvers' size limit" in capsys.readouterr().err
+    code = cli.main(["simulate", str(cfg), "-o", str(tmp_path / "d.csv"), "--set", 'simulation.solver="euler"'])
+    assert code == 2 and not (tmp_path / "d.csv").exists()
+    assert capsys.readouterr().err.strip() == ("neuromech: error: simulation.solver: unknown value 'euler' "
+                                               "(allowed: kernel, cvodes, idas, collocation)")
+    code = cli.main(["simulate", str(cfg), "-o", str(tmp_path / "d.csv"), "--model", "twitch"])
+    assert code == 2 and "simulation.solver: 'cvodes' with the twitch model" in capsys.readouterr().err
