@@ -7,7 +7,7 @@
     neuromech identify RECORDING --muscle CONFIG --params F_max,c1,c2,c3 -o identified.toml
         [--bounds F_max=100:5000,c1=0.5:2] [--start F_max=800] [--multistart N] [--seed S]
         [--step 0.002] [--output-dt 0.01] [--observe F_c|F_e] [--column NAME] [--csv table.csv]
-        [--plot fig.png] [--no-step-check]
+        [--plot fig.png] [--no-step-check] [--profile]
     neuromech calibrate-thresholds --muscle CONFIG --target TA|GM|thresholds.csv -o calibrated.toml
         [--bounds LO:HI] [--plot fig.png]
 
@@ -23,7 +23,8 @@ drive at their first discharge and only the drive to the other units is estimate
 ``identify`` needs the force in N. Fatigue parameters (``kappa_FF``, ``tau_rec``, ``fatigue_scale``...,
 :data:`estimation.identify.PARAMETERS`) need ``[fatigue] enabled = true`` in CONFIG; their fit is
 repeated at half the step and the intervals widened by the step's bias bound unless
-``--no-step-check``.
+``--no-step-check``. ``--profile``: profile-likelihood intervals instead of the Wald ones (several
+refits per parameter: ~5x the fit's time; docs/estimation.md).
 
 CONFIG (``--muscle``): a neuromech simulation config (``preset = ...`` or ``preset_file = ...``
 plus optional ``[parameters]`` overrides; for ``identify`` its ``[input]`` is the known input:
@@ -306,7 +307,7 @@ def _cmd_identify(args) -> int:
     idn = identify(rec, params, inp, [s for s, _ in names], muscle=muscle, bounds=bounds or None,
                    start=start or None, multistart=args.multistart, seed=args.seed, step_s=args.step,
                    output_dt_s=args.output_dt, observe=args.observe,
-                   step_check=False if args.no_step_check else None)
+                   step_check=False if args.no_step_check else None, profile=args.profile)
     idn.to_toml(out)
     if csv:
         idn.to_csv(csv, parameters=idn.params, inputs=_inputs(args.recording, args.muscle, "RECORDING"),
@@ -341,6 +342,9 @@ def register_identify(subparsers) -> None:
     s.add_argument("--no-step-check", action="store_true",
                    help="with fatigue parameters: skip the refit at half the step (intervals then Gauss-Newton only, "
                         "without the step's bias bound; default: checked)")
+    s.add_argument("--profile", action="store_true",
+                   help="95 %% profile-likelihood intervals (refits with each parameter fixed; ~5x the time) "
+                        "instead of the Wald ones (default: Wald)")
     s.add_argument("--csv", metavar="table.csv", help="also write the estimates as CSV")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
     s.set_defaults(func=_cmd_identify)

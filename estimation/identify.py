@@ -672,7 +672,7 @@ def _short_divisor(total_s: float, at_most_s: float) -> float:
 def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,
              bounds: dict | None = None, start: dict | None = None, multistart: int = 0, seed: int = 0,
              step_s: float | None = None, output_dt_s: float = DEFAULT_OUTPUT_DT_S, observe: str = "F_c",
-             ipopt: dict | None = None, step_check: bool | None = None) -> Identification:
+             ipopt: dict | None = None, step_check: bool | None = None, profile: bool = False) -> Identification:
     """Identify the parameters ``names`` (short names of :data:`PARAMETERS` or dotted keys) from
     ``force`` (unit N, time from the input's clock origin) driven by ``inp`` (a
     :class:`neuromech.Stimulation` or the pool's :class:`neuromech.SpikeTrains`).
@@ -683,7 +683,9 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     ``step_s``: integration step (default :data:`DEFAULT_STEP_S`, :data:`DEFAULT_STEP_F_E_S` for
     F_e). ``step_check`` (default: on when a fatigue parameter is identified): fit again at half
     the step from the estimate, report that fit, and widen every interval by the step's bias bound
-    ``|theta(h) - theta(h/2)|`` (:data:`STEP_CHECK_NOTE`). Returns an :class:`Identification`;
+    ``|theta(h) - theta(h/2)|`` (:data:`STEP_CHECK_NOTE`). ``profile``: profile-likelihood
+    intervals instead of the Wald ones (:data:`PROFILE_NOTE`; two to four refits per end, each of
+    the other parameters; with the step check, at h/2, then widened). Returns an :class:`Identification`;
     raises InputError before any solve on bad input, SolverError when no start converges.
     """
     shorts = [s for s, _ in resolve_names(names)]
@@ -691,8 +693,12 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
         step_check = any(s in FATIGUE for s in shorts)
     if not isinstance(step_check, (bool, np.bool_)):
         raise InputError("step_check", f"{step_check!r}", "true or false")
+    if not isinstance(profile, (bool, np.bool_)):
+        raise InputError("profile", f"{profile!r}", "true or false")
     kw = dict(muscle=muscle, multistart=multistart, seed=seed, output_dt_s=output_dt_s, observe=observe, ipopt=ipopt)
-    coarse = _identify_once(force, params, inp, names, bounds=bounds, start=start, step_s=step_s, **kw)
+    # with the step check, the coarse fit only gives the estimate at h (the bias bound): no profile there
+    coarse = _identify_once(force, params, inp, names, bounds=bounds, start=start, step_s=step_s,
+                            profile=bool(profile) and not step_check, **kw)
     if not step_check:
         return coarse
     h = coarse.info["step_s"]
@@ -700,10 +706,14 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     # estimate, same bounds
     h2 = _short_divisor(output_dt_s, h / 2)
     if not h2 < h * (1 - 1e-9):
-        coarse.info["interval"] = GN_NOTE + f" (no step check: the step {h:g} s cannot be halved)"
+        if profile:   # no halving: the profile at h
+            coarse = _identify_once(force, params, inp, names, bounds=bounds, start=start, step_s=step_s,
+                                    profile=True, **kw)
+        coarse.info["interval"] = ((PROFILE_NOTE if profile else GN_NOTE)
+                                   + f" (no step check: the step {h:g} s cannot be halved)")
         return coarse
     fine = _identify_once(force, params, inp, coarse.names, bounds=coarse.bounds, start=coarse.estimate,
-                          step_s=h2, **{**kw, "multistart": 0})
+                          step_s=h2, profile=bool(profile), **{**kw, "multistart": 0})
     bias = {n: abs(coarse.estimate[n] - fine.estimate[n]) for n in fine.names}
     gn = {n: (fine.ci_low[n], fine.ci_high[n]) for n in fine.names}
     for n in fine.names:
@@ -712,7 +722,8 @@ def identify(force: ForceRecording, params: Parameters, inp, names, *, muscle: n
     fine.info.update(step_check={"coarse_step_s": h, "coarse_estimate": dict(coarse.estimate),
                                  "coarse_ci": {n: (coarse.ci_low[n], coarse.ci_high[n]) for n in coarse.names},
                                  "gauss_newton_ci": gn, "bias_bound": bias},
-                     wall_s=coarse.info["wall_s"] + fine.info["wall_s"], interval=STEP_CHECK_NOTE)
+                     wall_s=coarse.info["wall_s"] + fine.info["wall_s"],
+                     interval=STEP_CHECK_PROFILE_NOTE if profile else STEP_CHECK_NOTE)
     return fine
 
 
@@ -721,12 +732,22 @@ STEP_CHECK_NOTE = ("95 % interval = Student-t Gauss-Newton interval at step h/2 
                    "|theta(h) - theta(h/2)|, a bound on the step's bias when it falls at least as fast as h")
 #: What the intervals are without it.
 GN_NOTE = INTERVAL
+#: What the intervals are with ``profile=True``.
+PROFILE_NOTE = ("95 % profile-likelihood interval: the values of the parameter at which the least-squares fit of "
+                "the others stays within SSR_min (1 + t(0.975, n - p)^2 / (n - p)) (residuals assumed independent)")
+STEP_CHECK_PROFILE_NOTE = ("95 % interval = profile-likelihood interval at step h/2 widened on each side by "
+                           "|theta(h) - theta(h/2)|, a bound on the step's bias when it falls at least as fast as h")
+#: The profile's end is accepted when its signed root deviance is within this of t(0.975, n - p).
+PROFILE_TOL = 0.05
+PROFILE_MAX_REFITS = 6
+#: IPOPT iterations of one profile fit (warm-started from the neighbouring one).
+PROFILE_MAX_ITER = 40
 
 
 def _identify_once(force: ForceRecording, params: Parameters, inp, names, *, muscle: nm.Muscle | None = None,
                    bounds: dict | None = None, start: dict | None = None, multistart: int = 0, seed: int = 0,
                    step_s: float | None = None, output_dt_s: float = DEFAULT_OUTPUT_DT_S, observe: str = "F_c",
-                   ipopt: dict | None = None) -> Identification:
+                   ipopt: dict | None = None, profile: bool = False) -> Identification:
     """One identification at one step (:func:`identify`)."""
     t_wall = time.perf_counter()
     check_types(force, params, muscle)
@@ -931,6 +952,20 @@ def _identify_once(force: ForceRecording, params: Parameters, inp, names, *, mus
     # (IPOPT stops a little inside an active bound: within 0.1 % of the bound range counts)
     at_bound = [s for s, v, lo_, hi_ in zip(shorts, theta, lo, hi) if min(v - lo_, hi_ - v) <= AT_BOUND * (hi_ - lo_)]
     weak |= set(at_bound) | {s for s, v, e in zip(shorts, theta, se) if e > abs(v) or not e > 0}
+    ci_lo = theta - q * se
+    ci_hi = theta + q * se
+    prof_info = None
+    if profile:
+        t_prof = time.perf_counter()
+        psolver = _nlp.callback_least_squares_solver("identify_profile", len(resolved), n, residual, residual_jacobian,
+                                                      options={**STOP, **(ipopt or {}), "ipopt.max_iter": PROFILE_MAX_ITER})
+        ci_lo, ci_hi, theta, f_best, prof_info = _profile_intervals(
+            psolver, z_best, f_best, lbz, ubz, x_scale, dof, q, se, ci_lo, ci_hi,
+            [s in weak for s in shorts])
+        prof_info["wall_s"] = time.perf_counter() - t_prof
+        if prof_info["better_optimum"]:   # a profile found a better fit: report it, with its fit
+            rz, _ = residual_jacobian(theta / x_scale)
+            fit = y - rz * norm
     changes = {key: float(v) for (s, key), v in zip(resolved, theta)
                if not s.startswith("frac_") and key not in MUSCLE_FATIGUE}
     for (s, key), v in zip(resolved, theta):   # the muscle-level fatigue parameters: per type
@@ -955,13 +990,118 @@ def _identify_once(force: ForceRecording, params: Parameters, inp, names, *, mus
             "dof": dof, "residual_sd": float(np.sqrt(s2)), "step_s": step_s, "output_dt_s": output_dt_s,
             "kind": kind, "n_groups": model.n_g, "wall_s": time.perf_counter() - t_wall,
             "warnings": prob.warnings, "failed_starts": len(errors), "source": force.source or "a record",
-            "at_bound": at_bound, "interval": GN_NOTE}
+            "at_bound": at_bound, "interval": PROFILE_NOTE if profile else GN_NOTE}
+    if prof_info is not None:
+        prof_info["wald_ci"] = {s: (float(v - q * e), float(v + q * e)) for s, v, e in zip(shorts, prof_info.pop("theta_wald"), se)}
+        info["profile"] = prof_info
     return Identification(
         shorts, [k for _, k in resolved], est, {s: float(v) for s, v in zip(shorts, x0)}, bnd,
         {s: float(v) for s, v in zip(shorts, se)},
-        {s: float(v - q * e) for s, v, e in zip(shorts, theta, se)},
-        {s: float(v + q * e) for s, v, e in zip(shorts, theta, se)},
+        {s: float(v) for s, v in zip(shorts, ci_lo)},
+        {s: float(v) for s, v in zip(shorts, ci_hi)},
         corr, flagged, sorted(weak, key=shorts.index), cond,
         nrmse(y, fit), t_obs[keep], y, fit, identified,
         [{"start": (zs * x_scale).tolist(), "objective": f_, "estimate": (zz * x_scale).tolist()}
          for f_, zz, _, zs in results], info)
+
+
+def _profile_intervals(solver, z_best, f_best, lbz, ubz, x_scale, dof, q, se, ci_lo, ci_hi, skip):
+    """Profile-likelihood ends (:data:`PROFILE_NOTE`): for each parameter and side, the value at
+    which the signed root deviance ``z = sqrt(dof (f_p - f_min) / f_min)`` of the profile (the fit
+    of the others with it fixed) reaches q = t(0.975, dof), found from the Wald end by secant steps
+    in z (z is linear in theta for a linear model, where both intervals agree). A parameter flagged
+    not identifiable keeps its Wald interval; an end past the bound is the bound. A profile fit
+    better than the optimum replaces it (the estimate moves there) and the ends are searched again."""
+    p = len(z_best)
+    theta_wald = z_best * x_scale
+    pts = {}            # (i, side) -> [(theta_i, f_p)]
+    warm = {}
+    n_fits, failed = 0, 0
+    iters = []
+    best = (f_best, z_best.copy())
+
+    def prof(i, v, zs):
+        nonlocal n_fits, failed, best
+        lb, ub = lbz.copy(), ubz.copy()
+        lb[i] = ub[i] = v / x_scale[i]
+        x0 = np.clip(zs.copy(), lbz, ubz)
+        x0[i] = v / x_scale[i]
+        n_fits += 1
+        try:
+            sol, st = _nlp.solve(solver, "profile", x0=x0, lbx=lb, ubx=ub)
+        except nm.SolverError:
+            failed += 1
+            iters.append(None)
+            return None, None
+        iters.append(st.get("iter_count"))
+        fp = float(sol["f"][0])
+        if fp < best[0] * (1 - 1e-9):
+            best = (fp, sol["x"].copy())
+        return fp, sol["x"]
+
+    for _round in range(2):   # a second round only if a profile found a better optimum
+        f_min, z_min = best
+        theta = z_min * x_scale
+        lo_out, hi_out = ci_lo.copy(), ci_hi.copy()
+        restart = False
+        for i in range(p):
+            if skip[i]:
+                continue
+            for side in (-1, 1):
+                bound = (lbz[i] if side < 0 else ubz[i]) * x_scale[i]
+                zs = z_min
+                cand = []                     # (z, theta_i) with z the signed root deviance
+                v = theta[i] + side * q * se[i] if se[i] > 0 else bound
+                v = min(max(v, min(bound, theta[i])), max(bound, theta[i]))
+                end = None
+                for _ in range(PROFILE_MAX_REFITS):
+                    fp, zx = prof(i, v, zs)
+                    if fp is None:
+                        break
+                    zs = zx
+                    zval = math.sqrt(max(dof * (fp - f_min) / f_min, 0.0))
+                    cand.append((zval, v))
+                    if abs(zval - q) <= PROFILE_TOL * q:
+                        end = v
+                        break
+                    if zval < q and abs(v - bound) <= 1e-12 * max(1.0, abs(bound)):
+                        end = bound
+                        break
+                    below = [c for c in cand if c[0] < q]
+                    above = [c for c in cand if c[0] > q]
+                    if above and below:   # bracket: secant between the nearest on either side
+                        (za, va), (zb, vb) = max(below), min(above)
+                    else:                 # secant through the estimate (z = 0) and the last point,
+                        (za, va), (zb, vb) = (0.0, theta[i]), (zval, v)
+                    if zb == za:
+                        v_new = theta[i] + 2.0 * (v - theta[i])
+                    else:
+                        v_new = va + (q - za) * (vb - va) / (zb - za)
+                    if not above:         # at most 4x farther per step
+                        v_new = theta[i] + side * min(abs(v_new - theta[i]), 4.0 * abs(v - theta[i]))
+                    v = min(max(v_new, min(bound, theta[i])), max(bound, theta[i]))
+                if best[0] < f_min * (1 - 1e-9):
+                    restart = True
+                    break
+                if end is None:           # not converged: the farthest point known inside, else Wald
+                    inside = [c for c in cand if c[0] <= q]
+                    above = [c for c in cand if c[0] > q]
+                    if inside and above:  # linear in z between the bracket
+                        (za, va), (zb, vb) = max(inside), min(above)
+                        end = va + (q - za) * (vb - va) / (zb - za)
+                    else:
+                        end = (lo_out if side < 0 else hi_out)[i]
+                        failed += 1
+                if side < 0:
+                    lo_out[i] = end
+                else:
+                    hi_out[i] = end
+            if restart:
+                break
+        if not restart:
+            return lo_out, hi_out, theta, f_min, {"refits": n_fits, "failed": failed,
+                                                  "better_optimum": _round > 0, "theta_wald": theta_wald,
+                                                  "iterations": iters}
+    f_min, z_min = best
+    return lo_out, hi_out, z_min * x_scale, f_min, {"refits": n_fits, "failed": failed, "better_optimum": True,
+                                                    "theta_wald": theta_wald, "iterations": iters}

@@ -286,6 +286,17 @@ def test_identification_from_spike_trains():
     idn = est.identify(rec, p, sp, ["F_max"], muscle=m, start={"F_max": 240.0})
     assert abs(idn.estimate["F_max"] / 300.0 - 1) < 0.05 and idn.ci_low["F_max"] <= 300.0 <= idn.ci_high["F_max"]
     assert idn.info["kind"] == "spikes"
+    # the profile-likelihood interval (issue 16, 4e): for a parameter the force is nearly linear in,
+    # it is the Wald interval (the profile's signed root deviance is linear in F_max)
+    prof = est.identify(rec, p, sp, ["F_max"], muscle=m, start={"F_max": 240.0}, profile=True)
+    half = idn.ci_high["F_max"] - idn.estimate["F_max"]
+    assert prof.estimate["F_max"] == pytest.approx(idn.estimate["F_max"], rel=1e-6)
+    assert abs(prof.ci_low["F_max"] - idn.ci_low["F_max"]) < 0.1 * half
+    assert abs(prof.ci_high["F_max"] - idn.ci_high["F_max"]) < 0.1 * half
+    assert prof.ci_low["F_max"] <= 300.0 <= prof.ci_high["F_max"]
+    assert prof.info["profile"]["refits"] >= 2 and prof.info["profile"]["failed"] == 0
+    assert prof.interval.startswith("95 % profile-likelihood interval")
+    assert prof.info["profile"]["wald_ci"]["F_max"] == pytest.approx((idn.ci_low["F_max"], idn.ci_high["F_max"]))
 
 
 # ----------------------------------------------------------------------------- real data
@@ -426,7 +437,8 @@ def test_bad_identification_inputs(fes):
                       (dict(names=["F_max"], multistart=10 ** 9), "^multistart"),
                       (dict(names=["F_max"], seed=-1), "^seed"),
                       (dict(names=["F_max"], output_dt_s=float("nan")), "^output_dt_s"),
-                      (dict(names=["F_max"], step_s=1e-9), "^step_s: .* steps")):
+                      (dict(names=["F_max"], step_s=1e-9), "^step_s: .* steps"),
+                      (dict(names=["F_max"], profile="yes"), "^profile: 'yes' \\(allowed: true or false\\)$")):
         names = kw.pop("names")
         with pytest.raises(nm.InputError, match=match):
             est.identify(rec, p, stim, names, muscle=m, **kw)

@@ -175,6 +175,12 @@ def test_identify_cli_fatigue(tmp_path, capsys):
     text = out.read_text()
     assert "fatigue.FF.fatigue_per_discharge" in text and "# intervals: 95 %" in text
     assert ident["fatigue"]["FF"]["fatigue_per_discharge"] == pytest.approx(5e-3, rel=0.03)
+    # --profile: profile-likelihood intervals, said in the output and the parameter file
+    outp = tmp_path / "profiled.toml"
+    assert main(["identify", str(force), "--muscle", str(cfg), "--params", "kappa_FF", "-o", str(outp),
+                 "--no-step-check", "--profile"]) == 0
+    assert "profile-likelihood" in capsys.readouterr().err
+    assert "# intervals: 95 % profile-likelihood interval" in outp.read_text()
     # fatigue off in the muscle: one line, exit 2, nothing written
     cfg.write_text(CFG.format(enabled="false", trains=trains))
     out2 = tmp_path / "never.toml"
