@@ -1,16 +1,23 @@
 """Identify F_max, c1, c2, c3 from a simulated FES protocol (paper section 3.3) and save the muscle.
 
-    python examples/estimate_identify_fes.py [out_dir]      # default ./out
+    python examples/estimate_identify_fes.py [out_dir] [--wald]     # default ./out
 
 The "recording" is the exact model (3250-unit quadriceps, Table 5) under the 8-train protocol
 (1.5 s at 20 Hz, 2 s rest, 0.4 ... 3.15 mA) with 2 % noise. The identification starts 10-20 %
-away, reports estimates, standard errors, 95 % intervals (Wald: estimate +- t x se from the
-Gauss-Newton covariance, see estimation.identify.INTERVAL) and correlations, says for each parameter
-whether its interval covers the value the record was simulated with, writes
+away, reports estimates, standard errors, 95 % profile-likelihood intervals (``identify(...,
+profile=True)``: the values of each parameter at which the refit of the others stays within the
+t-quantile's rise of the least squares, estimation.identify.PROFILE_NOTE) and correlations, says
+for each parameter whether its interval covers the value the record was simulated with, writes
 identified.toml (a parameter file: `preset_file = "identified.toml"`), identification.csv and
 identification.png, and simulates the identified muscle with `neuromech simulate`.
+
+Why the profile: over 20 noise draws (``python -m benchmarks.identify_coverage``,
+docs/estimation.md) the Wald intervals (estimate +- t x se) covered c1 16 times in 20: at the top
+train the recruitment of eq 3/4 reaches its clip (all units), the fit has a second optimum just
+below it, and there the local Wald interval is 3x too narrow. ``--wald``: the Wald intervals
+(5x faster, the same fit).
 """
-import sys
+import argparse
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +27,11 @@ from neuromech.cli import main as neuromech_cli
 
 import estimation as est
 
-out = Path(sys.argv[1] if len(sys.argv) > 1 else "out")
+ap = argparse.ArgumentParser()
+ap.add_argument("out", nargs="?", default="out")
+ap.add_argument("--wald", action="store_true", help="Wald intervals instead of profile-likelihood ones")
+args = ap.parse_args()
+out = Path(args.out)
 out.mkdir(parents=True, exist_ok=True)
 
 p = nm.load_preset("quadriceps")
@@ -33,12 +44,14 @@ rng = np.random.default_rng(1)
 rec = est.ForceRecording(res.time_s, res.force_N + 0.02 * res.force_N.max() * rng.standard_normal(res.force_N.size), "N")
 
 idn = est.identify(rec, p, stim, ["F_max", "c1", "c2", "c3"], muscle=m,
-                   start={"F_max": 800.0, "c1": 1.0, "c2": 7.0, "c3": 0.7}, multistart=1)
+                   start={"F_max": 800.0, "c1": 1.0, "c2": 7.0, "c3": 0.7}, multistart=1,
+                   profile=not args.wald)
 print(idn.summary())
 print(f"wall {idn.info['wall_s']:.1f} s")
-# the noise is white (independent samples), the assumption the Wald interval rests on: each
-# interval should cover the value the record was made with (95 % of the time, over noise draws)
-print("truth (the record was simulated with it) and the 95 % Wald interval:")
+# the noise is white (independent samples), the assumption both intervals rest on: each interval
+# should cover the value the record was made with (95 % of the time, over noise draws)
+kind = "Wald" if args.wald else "profile-likelihood"
+print(f"truth (the record was simulated with it) and the 95 % {kind} interval:")
 for name, key in zip(idn.names, idn.keys):
     truth = p.get_dotted(key)
     lo, hi = idn.ci_low[name], idn.ci_high[name]

@@ -1,8 +1,9 @@
 """Examples whose output states a claim (issue 16, item 4e).
 
 examples/estimate_identify_fes.py identifies F_max, c1, c2, c3 from the 8-train protocol with 2 %
-white noise: its output says what the interval is (95 % Wald, from the Gauss-Newton covariance)
-and that each interval covers the value the record was simulated with. ~12 s.
+white noise: its output says what the interval is (95 % profile-likelihood, the default since the
+Wald intervals covered c1 16 times in 20 noise draws: benchmarks/identify_coverage.py) and that each
+interval covers the value the record was simulated with. ~40-70 s (the profile's refits).
 """
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ def test_identification_example_intervals_cover_the_truth(tmp_path):
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     out = p.stdout
-    assert "interval: 95 % Wald interval: estimate +- t(0.975, n - p) x se" in out
+    assert "interval: 95 % profile-likelihood interval: the values of the parameter at which" in out
+    assert "the 95 % profile-likelihood interval:" in out
     truth = nm.load_preset("quadriceps")
     rows = re.findall(r"^\s+(\w+)\s+truth (\S+)\s+interval \[(\S+), (\S+)\]: (.+)$", out, flags=re.M)
     assert [r[0] for r in rows] == ["F_max", "c1", "c2", "c3"]
@@ -38,5 +40,5 @@ def test_identification_example_intervals_cover_the_truth(tmp_path):
     for r in table:
         assert r["ci_low"] <= truth.get_dotted(r["key"]) <= r["ci_high"]
     meta = json.loads((tmp_path / "identification.json").read_text())
-    assert "Wald" in meta["fit"]["interval"]
-    assert "95 % Wald interval" in (tmp_path / "identified.toml").read_text()
+    assert meta["fit"]["interval"].startswith("95 % profile-likelihood interval")
+    assert "# intervals: 95 % profile-likelihood interval" in (tmp_path / "identified.toml").read_text()
