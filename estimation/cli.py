@@ -24,7 +24,7 @@ drive at their first discharge and only the drive to the other units is estimate
 :data:`estimation.identify.PARAMETERS`) need ``[fatigue] enabled = true`` in CONFIG; their fit is
 repeated at half the step and the intervals widened by the step's bias bound unless
 ``--no-step-check``. ``--profile``: profile-likelihood intervals instead of the Wald ones (several
-refits per parameter: ~5x the fit's time; docs/estimation.md).
+refits per parameter: ~4x the fit's time; docs/estimation.md).
 
 CONFIG (``--muscle``): a neuromech simulation config (``preset = ...`` or ``preset_file = ...``
 plus optional ``[parameters]`` overrides; for ``identify`` its ``[input]`` is the known input:
@@ -343,7 +343,7 @@ def register_identify(subparsers) -> None:
                    help="with fatigue parameters: skip the refit at half the step (intervals then Gauss-Newton only, "
                         "without the step's bias bound; default: checked)")
     s.add_argument("--profile", action="store_true",
-                   help="95 %% profile-likelihood intervals (refits with each parameter fixed; ~5x the time) "
+                   help="95 %% profile-likelihood intervals (refits with each parameter fixed; ~4x the time) "
                         "instead of the Wald ones (default: Wald)")
     s.add_argument("--csv", metavar="table.csv", help="also write the estimates as CSV")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")

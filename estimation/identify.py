@@ -32,7 +32,10 @@ s^2 = SSR / (n - p); standard errors, Student-t 95 % intervals, the correlation 
 matrix ``C J^T J C`` (C = diag(theta)) whose eigenvalue is below :data:`EIG_FLAG` x the largest,
 are reported as not identifiable from this record.
 The intervals assume independent residuals; on real data (model error, correlated residuals)
-they are too narrow.
+they are too narrow. ``profile=True``: profile-likelihood intervals instead (:data:`PROFILE_NOTE`,
+:func:`_profile_intervals`; ~4x the fit's time). Measured coverage over 20 noise seeds of the FES
+example (``benchmarks/identify_coverage.py``, docs/estimation.md): Wald F_max/c1/c2/c3 19/16/19/19,
+profile 20/17/19/19, the step check 19/16/19/19 (c1's recruitment clip gives a second optimum).
 
 Fatigue (``fatigue.enabled = true``, :mod:`neuromech.fatigue`): every group also carries its
 fatigue state f, from fresh (f = 0) at the record's start, advanced by ``fatigue.step`` on the
@@ -1011,7 +1014,9 @@ def _profile_intervals(solver, z_best, f_best, lbz, ubz, x_scale, dof, q, se, ci
     of the others with it fixed) reaches q = t(0.975, dof), found from the Wald end by secant steps
     in z (z is linear in theta for a linear model, where both intervals agree). A parameter flagged
     not identifiable keeps its Wald interval; an end past the bound is the bound. A profile fit
-    better than the optimum replaces it (the estimate moves there) and the ends are searched again."""
+    better than the optimum replaces it (the estimate moves there), the ends are searched again, and
+    the interval is the hull of both (the beaten optimum is inside the confidence set when its
+    least squares are within the threshold of the new one's)."""
     p = len(z_best)
     theta_wald = z_best * x_scale
     pts = {}            # (i, side) -> [(theta_i, f_p)]
@@ -1039,6 +1044,7 @@ def _profile_intervals(solver, z_best, f_best, lbz, ubz, x_scale, dof, q, se, ci
             best = (fp, sol["x"].copy())
         return fp, sol["x"]
 
+    prev = None               # the first round's ends, about the optimum a profile then beat
     for _round in range(2):   # a second round only if a profile found a better optimum
         f_min, z_min = best
         theta = z_min * x_scale
@@ -1099,9 +1105,14 @@ def _profile_intervals(solver, z_best, f_best, lbz, ubz, x_scale, dof, q, se, ci
             if restart:
                 break
         if not restart:
+            if prev is not None and prev[2] <= f_min * (1 + q * q / dof):
+                # the beaten optimum lies inside the confidence set too (the set may be two pieces,
+                # the profile rising above the threshold between them): report the hull
+                lo_out, hi_out = np.minimum(lo_out, prev[0]), np.maximum(hi_out, prev[1])
             return lo_out, hi_out, theta, f_min, {"refits": n_fits, "failed": failed,
                                                   "better_optimum": _round > 0, "theta_wald": theta_wald,
                                                   "iterations": iters}
+        prev = (lo_out, hi_out, f_min)
     f_min, z_min = best
     return lo_out, hi_out, z_min * x_scale, f_min, {"refits": n_fits, "failed": failed, "better_optimum": True,
                                                     "theta_wald": theta_wald, "iterations": iters}

@@ -15,7 +15,7 @@ Why the profile: over 20 noise draws (``python -m benchmarks.identify_coverage``
 docs/estimation.md) the Wald intervals (estimate +- t x se) covered c1 16 times in 20: at the top
 train the recruitment of eq 3/4 reaches its clip (all units), the fit has a second optimum just
 below it, and there the local Wald interval is 3x too narrow. ``--wald``: the Wald intervals
-(5x faster, the same fit).
+(4x faster, the same fit).
 """
 import argparse
 from pathlib import Path
