@@ -3,7 +3,8 @@
 examples/estimate_identify_fes.py identifies F_max, c1, c2, c3 from the 8-train protocol with 2 %
 white noise: its output says what the interval is (95 % profile-likelihood, the default since the
 Wald intervals covered c1 16 times in 20 noise draws: benchmarks/identify_coverage.py) and that each
-interval covers the value the record was simulated with. ~40-70 s (the profile's refits).
+interval covers the value the record was simulated with. The default suite runs it with ``--wald``
+(~20 s); the profile run (~75 s unloaded) is marked slow.
 """
 from __future__ import annotations
 
@@ -14,19 +15,28 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_identification_example_intervals_cover_the_truth(tmp_path):
+#: the example's default (profile likelihood, ~75 s unloaded: run with -m slow) and its --wald
+#: intervals (~20 s, in the default suite): each must say what it is and cover the truth on the
+#: example's noise draw
+METHODS = [pytest.param("profile", [], "95 % profile-likelihood interval", marks=pytest.mark.slow, id="profile"),
+           pytest.param("wald", ["--wald"], "95 % Wald interval", id="wald")]
+
+
+@pytest.mark.parametrize("method, flags, label", METHODS)
+def test_identification_example_intervals_cover_the_truth(tmp_path, method, flags, label):
     import neuromech as nm
 
-    p = subprocess.run([sys.executable, str(ROOT / "examples" / "estimate_identify_fes.py"), str(tmp_path)],
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "estimate_identify_fes.py"), str(tmp_path), *flags],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     out = p.stdout
-    assert "interval: 95 % profile-likelihood interval: the values of the parameter at which" in out
-    assert "the 95 % profile-likelihood interval:" in out
+    assert f"interval: {label}" in out
+    assert f"the {label}:" in out
     truth = nm.load_preset("quadriceps")
     rows = re.findall(r"^\s+(\w+)\s+truth (\S+)\s+interval \[(\S+), (\S+)\]: (.+)$", out, flags=re.M)
     assert [r[0] for r in rows] == ["F_max", "c1", "c2", "c3"]
@@ -40,5 +50,5 @@ def test_identification_example_intervals_cover_the_truth(tmp_path):
     for r in table:
         assert r["ci_low"] <= truth.get_dotted(r["key"]) <= r["ci_high"]
     meta = json.loads((tmp_path / "identification.json").read_text())
-    assert meta["fit"]["interval"].startswith("95 % profile-likelihood interval")
-    assert "# intervals: 95 % profile-likelihood interval" in (tmp_path / "identified.toml").read_text()
+    assert meta["fit"]["interval"].startswith(label)
+    assert f"# intervals: {label}" in (tmp_path / "identified.toml").read_text()
