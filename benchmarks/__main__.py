@@ -21,7 +21,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -29,23 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import run_command
+
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "examples" / "configs"
 PAPER_P1_S = 57 * 60.0
-
-
-def run_command(args: list[str]) -> tuple[float, float]:
-    """Wall time (s) and peak RSS (MB) of one command run as a child process."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    err = proc.stderr.read().decode()
-    proc.stderr.close()
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(args)} failed ({proc.returncode}): {err.strip()[-500:]}")
-    return wall, usage.ru_maxrss / 1024.0
 
 
 def progress(msg: str) -> None:
@@ -54,11 +41,11 @@ def progress(msg: str) -> None:
 
 
 def timed(args: list[str], repeat: int) -> dict:
-    cold, _ = run_command(args)
+    cold = run_command(args)["wall_s"]
     runs = [run_command(args) for _ in range(repeat)]
-    walls = [w for w, _ in runs]
+    walls = [r["wall_s"] for r in runs]
     return {"cold_s": cold, "wall_s": float(np.median(walls)), "walls_s": walls,
-            "peak_MB": max(m for _, m in runs)}
+            "peak_MB": max(r["peak_MB"] for r in runs)}
 
 
 def nrmse(sim: np.ndarray, ref: np.ndarray) -> float:

@@ -27,11 +27,12 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from benchmarks import run_command
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "examples" / "configs"
@@ -39,19 +40,6 @@ F1 = CONFIGS / "fatigue_quadriceps_intermittent.toml"
 P2 = CONFIGS / "bench_P2.toml"
 TARGET_WALL_S = 3.0
 TARGET_RATIO = 1.3
-
-
-def run_command(args: list[str]) -> dict:
-    """Wall and CPU time (s) and peak RSS (MB) of one command run as a child process."""
-    t0 = time.perf_counter()
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    _, status, usage = os.wait4(proc.pid, 0)
-    wall = time.perf_counter() - t0
-    err = proc.stderr.read().decode()
-    proc.stderr.close()
-    if os.waitstatus_to_exitcode(status) != 0:
-        raise RuntimeError(f"{' '.join(args)} failed: {err.strip()[-500:]}")
-    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime, "peak_MB": usage.ru_maxrss / 1024.0}
 
 
 def simulate_cmd(config: Path, out: Path, sets: list[str]) -> list[str]:
@@ -77,10 +65,16 @@ def paired(on: list[str], off: list[str], repeat: int, warmup: bool = True) -> d
     """``on`` and ``off`` in turn after a warm-up of each; medians and pair-by-pair ratios on / off."""
     if warmup:
         run_command(on), run_command(off)
+    return _in_turn(lambda: run_command(on), lambda: run_command(off), repeat)
+
+
+def _in_turn(on, off, repeat: int) -> dict:
+    """``on()`` and ``off()`` (each returning wall_s and cpu_s) in turn ``repeat`` times: the medians
+    of each and the median of the pair-by-pair ratios on / off."""
     a, b = [], []
     for _ in range(repeat):
-        a.append(run_command(on))
-        b.append(run_command(off))
+        a.append(on())
+        b.append(off())
     out = {}
     for k in ("wall_s", "cpu_s"):
         out[f"on_{k}"] = _med(a, k)
@@ -107,16 +101,7 @@ def in_process_ratio(config: Path, sets: list[str], repeat: int) -> dict:
         return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0}
 
     one(p_on), one(p_off)   # compile / load both kernels
-    a, b = [], []
-    for _ in range(repeat):
-        a.append(one(p_on))
-        b.append(one(p_off))
-    out = {}
-    for k in ("wall_s", "cpu_s"):
-        out[f"on_{k}"] = _med(a, k)
-        out[f"off_{k}"] = _med(b, k)
-        out[f"ratio_{k.removesuffix('_s')}"] = float(statistics.median(x[k] / y[k] for x, y in zip(a, b)))
-    return out
+    return _in_turn(lambda: one(p_on), lambda: one(p_off), repeat)
 
 
 def progress(msg: str) -> None:
