@@ -7,7 +7,7 @@ mechanics.pi_c=normalised_saturating``, docs/paper-fidelity.md; ``--set
 reconstruction.hysteresis=delta_f``, the persistent-inward-current hysteresis of
 :mod:`neuromech.reconstruction`). The leave-one-out does not use the force model (only the force
 at each unit's first discharge and the other units' trains): overrides leave it unchanged, except
-``reconstruction.hysteresis`` and ``reconstruction.delta_f_Hz``, which shape the left-out unit's
+``reconstruction.hysteresis``, ``reconstruction.delta_f_Hz`` and ``reconstruction.drive_roughness_s4_per_Hz2``, which shape the left-out unit's
 predicted train too.
 
 Force (NRMSE = RMSE / range of the recorded force, eq 29), each calibrated on one set of units and
@@ -160,7 +160,8 @@ def main(argv=None) -> int:
         d = r.duration_s if t1 is None else t1
         trains = tr[n] if t1 is None else [x[x < t1] for x in tr[n]]
         t0 = time.perf_counter()
-        L = leave_one_out(trains, r.time_s, r.force, d, hysteresis=hyst["hysteresis"], delta_f_Hz=hyst["delta_f_Hz"])
+        L = leave_one_out(trains, r.time_s, r.force, d, hysteresis=hyst["hysteresis"], delta_f_Hz=hyst["delta_f_Hz"],
+                          drive_roughness_s4_per_Hz2=hyst["drive_roughness_s4_per_Hz2"])
         s = L.summary()
         s["wall_s"] = time.perf_counter() - t0
         s["caillet_2022"] = dict(zip(("nrmse_percent", "r2", "onset_error_s"), CAILLET_2022[n]))
@@ -193,7 +194,7 @@ def _figures(folder: Path, pred, ref, e, loo) -> None:
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force (N)")
     ax.set_title("calibrated on TA_35_D, predicted blind from the other decomposition")
-    ax.legend(frameon=False, loc="upper right")
+    ax.legend(frameon=False, loc="lower center")
     finish_figure(fig, folder / "real_predicted_force.png")
 
     from neuromech.metrics import discharge_rate_grid, smoothed_rate

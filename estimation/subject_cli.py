@@ -288,9 +288,9 @@ def _cmd_validate_units(args) -> int:
     trains = _trains(rec, t1)
     _warn_short(trains, args.recording, need=3)
     from neuromech.reconstruction import reconstruction_settings
-    st = reconstruction_settings(params)   # the hysteresis option shapes the predicted trains too
+    st = reconstruction_settings(params)   # the drive and hysteresis options shape the predicted trains too
     loo = leave_one_out(trains, ft, f, t1, field_name=args.recording, hysteresis=st["hysteresis"],
-                        delta_f_Hz=st["delta_f_Hz"])
+                        delta_f_Hz=st["delta_f_Hz"], drive_roughness_s4_per_Hz2=st["drive_roughness_s4_per_Hz2"])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(LOO_COLUMNS)

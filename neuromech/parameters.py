@@ -178,6 +178,11 @@ def _schema() -> dict[str, Field]:
                                                           "of eq 1's thresholds (eq 2's gain), s"),
         "reconstruction.min_rate_Hz": Field(float, 0.5, 50.0, doc="lowest discharge rate of a "
                                             "reconstructed unit"),
+        # the drive's smoothing penalty: 0 (off) to 1e4, where a 20-unit drive keeps no ramp (its
+        # cut-off frequency ~(precision / penalty)^(1/4) / 2 pi: 0.005 Hz at 1e4)
+        "reconstruction.drive_roughness_s4_per_Hz2": Field(float, 0.0, 1e4, doc="weight of the common "
+                                                           "drive's squared second derivative in its "
+                                                           "smoothing (0: off)"),
         "reconstruction.hysteresis": Field(str, choices=HYSTERESIS_MODES, doc="recruitment-derecruitment "
                                            "hysteresis of the reconstructed units (default none)"),
         # delta F of human motoneurons: 0-8 pps in the paired-unit literature; 20 Hz is far past it
@@ -213,7 +218,7 @@ OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervati
                        "anatomy.innervation_ratio_range", "anatomy.innervation_profile",
                        "twitch.scale_by_fibres", "mechanics.pi_c", "calcium.release", "simulation.dt_s", "reconstruction.drive_offset_Hz",
                        "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz",
-                       "reconstruction.hysteresis", "reconstruction.delta_f_Hz",
+                       "reconstruction.drive_roughness_s4_per_Hz2", "reconstruction.hysteresis", "reconstruction.delta_f_Hz",
                        "fatigue.enabled",
                        *(f"fatigue.{t}.{k}" for t in TYPES for k in ("fatigue_per_discharge",
                                                                     "recovery_time_constant_s")))

@@ -11,7 +11,14 @@ This module builds them from the decomposed trains alone (never the force):
    the least-squares fit of that model over every unit's active samples (alternating means, a
    two-way layout with missing cells), gauge ``mean_k c_k = 0``. This is the "common drive" of De
    Luca & Erim (1994) estimated with per-unit offsets instead of Caillet et al. 2022's filtered
-   cumulative spike train, which depends on how many units happen to be decomposed.
+   cumulative spike train, which depends on how many units happen to be decomposed. While few
+   units fire, each unit that enters or pauses moves that mean by 1-4 Hz for a second: the
+   decomposition's sampling, not the drive. So ``D`` is then smoothed by a penalised fit
+   (Whittaker-Eilers): each sample weighted by its precision, the number of active units over
+   the units' residual variance about ``D`` (pooled over 0.4 s), against a penalty on ``D''``
+   (``[reconstruction] drive_roughness_s4_per_Hz2``, default
+   :data:`DEFAULT_DRIVE_ROUGHNESS`; 0 = off, :func:`smooth_drive`). Where the units agree
+   (eq 2's exact trains) the drive keeps its corners; where they scatter it is smoothed.
 2. **Thresholds on the drive scale.** Unit k's recruitment threshold is ``theta_k = D(t_first,k)``
    (made monotone in first-discharge time), its derecruitment threshold ``D(t_last,k)``. Two
    lines fitted over the decomposed units carry what the recorded units say about the others: the
@@ -83,13 +90,25 @@ FALL_S = 3.0
 MIN_FALL_HZ_PER_S = 2.0
 #: Defaults of the ``[reconstruction]`` parameters the presets leave out.
 DEFAULT_MIN_RATE_HZ = 3.0
+#: Weight of the drive's squared second derivative (Hz/s^2) against its precision-weighted misfit
+#: (module docstring, item 1), s^4/Hz^2. Chosen on held-out units: the leave-one-out median nRMSE
+#: averaged over TA_35_D, TA_35_H and GM_30 (0-36 s) is 11.30 % unsmoothed and 11.26 / 10.67 / 10.37
+#: / 10.43 / 10.31 / 10.43 / 10.71 % at 1e-3 / 0.01 / 0.03 / 0.1 / 0.3 / 1 / 10 (flat from 0.03
+#: to 1; 0.3 the lowest); on eq 2's exact synthetic trains the reconstructed units' median nRMSE is
+#: unchanged (3.0 vs 3.1 %). docs/real-data.md, "Choices".
+DEFAULT_DRIVE_ROUGHNESS = 0.3
+#: The residual variance is floored here (Hz^2; a spread of 0.22 Hz): exact trains have none.
+RESIDUAL_VARIANCE_FLOOR_HZ2 = 0.05
+#: The residual variance is pooled over this window (s), the rate's own Hann width.
+RESIDUAL_POOL_S = 0.4
 
 
 def reconstruction_settings(params: Parameters) -> dict:
     """The ``[reconstruction]`` parameters with defaults: ``drive_offset_Hz`` (d0, default 0: the
     lowest decomposed units at the pool's first threshold), ``drive_gain_Hz_per_percent`` (s,
     default eq 2's gain of unit 1), ``min_rate_Hz`` (default :data:`DEFAULT_MIN_RATE_HZ`),
-    ``hysteresis`` (default ``"none"``; module docstring, item 5) and ``delta_f_Hz`` (default
+    ``drive_roughness_s4_per_Hz2`` (default :data:`DEFAULT_DRIVE_ROUGHNESS`), ``hysteresis`` (default
+    ``"none"``; module docstring, item 5) and ``delta_f_Hz`` (default
     None: estimated, :func:`estimate_delta_f`)."""
     r = dict(params.get("reconstruction", {}))
     v = params["voluntary"]
@@ -97,6 +116,7 @@ def reconstruction_settings(params: Parameters) -> dict:
         r["drive_gain_Hz_per_percent"] = (v["PFR_1_Hz"] - v["Fr_min_Hz"]) / 100.0
     r.setdefault("drive_offset_Hz", 0.0)
     r.setdefault("min_rate_Hz", DEFAULT_MIN_RATE_HZ)
+    r.setdefault("drive_roughness_s4_per_Hz2", DEFAULT_DRIVE_ROUGHNESS)
     r.setdefault("hysteresis", "none")
     r.setdefault("delta_f_Hz", None)
     if r["hysteresis"] not in HYSTERESIS_MODES:
@@ -153,8 +173,44 @@ def _fill(t: np.ndarray, d: np.ndarray) -> np.ndarray:
     return out
 
 
-def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = GRID_DT_S) -> CommonDrive:
-    """Fit ``r_k(t) = D(t) - c_k`` to the trains (each sorted times in s, >= MIN_DISCHARGES)."""
+def smooth_drive(drive_Hz: np.ndarray, weight_per_Hz2: np.ndarray, roughness: float,
+                 dt_s: float = GRID_DT_S) -> np.ndarray:
+    """The Whittaker-Eilers smoother: ``x`` minimising ``sum w (x - D)^2 + roughness sum (x'')^2``
+    (``x''`` by second differences over ``dt_s``). ``drive_Hz`` (T,): the raw drive, NaN where no
+    unit is active; ``weight_per_Hz2`` (T,): each sample's precision, 0 where NaN. The span from the
+    first to the last sample with data is smoothed (gaps inside it are bridged by the penalty);
+    outside it stays NaN. ``roughness <= 0`` or fewer than 3 samples: returned unchanged."""
+    from scipy.linalg import solveh_banded
+
+    ok = np.isfinite(drive_Hz)
+    if roughness <= 0 or ok.sum() < 3:
+        return drive_Hz
+    i0, i1 = int(np.argmax(ok)), int(ok.size - 1 - np.argmax(ok[::-1]))
+    n = i1 + 1 - i0
+    lam = float(roughness) / dt_s ** 4
+    w = np.where(ok, weight_per_Hz2, 0.0)[i0:i1 + 1]
+    # the banded (upper) form of diag(w) + lam D2^T D2, D2 the (n-2, n) second-difference matrix
+    ab = np.zeros((3, n))
+    main = np.zeros(n)
+    main[:n - 2] += 1.0
+    main[1:n - 1] += 4.0
+    main[2:] += 1.0
+    off1 = np.zeros(n - 1)
+    off1[:n - 2] -= 2.0
+    off1[1:] -= 2.0
+    ab[2] = w + lam * main
+    ab[1, 1:] = lam * off1
+    ab[0, 2:] = lam
+    out = np.full(drive_Hz.shape, np.nan)
+    out[i0:i1 + 1] = solveh_banded(ab, w * np.nan_to_num(drive_Hz[i0:i1 + 1]))
+    return out
+
+
+def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = GRID_DT_S,
+                 roughness: float = DEFAULT_DRIVE_ROUGHNESS) -> CommonDrive:
+    """Fit ``r_k(t) = D(t) - c_k`` to the trains (each sorted times in s, >= MIN_DISCHARGES), then
+    smooth ``D`` with the penalty ``roughness`` (s^4/Hz^2; 0: not smoothed; module docstring,
+    item 1)."""
     t = np.arange(0.0, float(duration_s), dt_s)
     if len(trains) < 1:
         raise InputError("spike trains", "no decomposed unit", ">= 1 unit")
@@ -174,7 +230,14 @@ def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = 
         Dz = np.nan_to_num(D)
         c = ((Dz[None, :] - R) * act).sum(axis=1) / n_unit
         c -= c.mean()                         # gauge: the drive is the units' mean virtual rate
-    D = _fill(t, np.where(n_act > 0, ((R + c[:, None]) * act).sum(axis=0) / np.maximum(n_act, 1), np.nan))
+    D = np.where(n_act > 0, ((R + c[:, None]) * act).sum(axis=0) / np.maximum(n_act, 1), np.nan)
+    if roughness > 0:
+        # precision of each sample: active units over their residual variance about D
+        res2 = (((R + c[:, None]) - np.nan_to_num(D)[None, :]) ** 2 * act).sum(axis=0)
+        box = np.ones(max(3, int(round(RESIDUAL_POOL_S / dt_s)) | 1))
+        s2 = np.convolve(res2, box, "same") / np.maximum(np.convolve(n_act.astype(float), box, "same"), 1.0)
+        D = smooth_drive(D, n_act / np.maximum(s2, RESIDUAL_VARIANCE_FLOOR_HZ2), float(roughness), dt_s)
+    D = _fill(t, D)
     # thresholds in recruitment order: the drive read at a first discharge wobbles by ~1 Hz while few
     # units fire, which would place a later recruit below an earlier one; the values are kept and
     # handed out in order of first discharge (ties: file order)
@@ -484,7 +547,7 @@ def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Param
         raise InputError("anatomy.n_units", f"a pool of {n} units is smaller than the {len(trains)} "
                          "decomposed units", f">= {len(trains)}")
     st = reconstruction_settings(params)
-    drive = common_drive(used_trains, duration_s)
+    drive = common_drive(used_trains, duration_s, roughness=st["drive_roughness_s4_per_Hz2"])
     law = rate_law(drive, st["min_rate_Hz"])
     dF = None
     if st["hysteresis"] != "none":
@@ -576,7 +639,8 @@ class LeaveOneOut:
 def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force: np.ndarray,
                   duration_s: float, metric_dt_s: float | None = None,
                   field_name: str = "spike trains", hysteresis: str = "none",
-                  delta_f_Hz: float | None = None) -> LeaveOneOut:
+                  delta_f_Hz: float | None = None,
+                  drive_roughness_s4_per_Hz2: float = DEFAULT_DRIVE_ROUGHNESS) -> LeaveOneOut:
     """Predict every decomposed unit j from the force and the other units (Caillet et al. 2022).
 
     From the others: the common drive, the rate law (offset and derecruitment lines) and the line
@@ -587,7 +651,8 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     are affine in it). Needs >= 3 usable units. ``hysteresis = "delta_f"``: unit j's train has the
     persistent-inward-current hysteresis (module docstring, item 5), delta F ``delta_f_Hz`` or, if
     None, estimated from the pairs of the other units only (``"delta_f_derecruitment"``: the
-    lowered derecruitment alone).
+    lowered derecruitment alone). ``drive_roughness_s4_per_Hz2``: the drive's smoothing, as
+    ``[reconstruction] drive_roughness_s4_per_Hz2``.
     """
     from .metrics import discharge_rate_grid, unit_match, RATE_GRID_DT_S
 
@@ -615,7 +680,7 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     preds, mets = [], []
     for j in range(used.size):
         others = [used_trains[k] for k in range(used.size) if k != j]
-        drive = common_drive(others, duration_s)
+        drive = common_drive(others, duration_s, roughness=drive_roughness_s4_per_Hz2)
         law = rate_law(drive)
         a, b = _line(np.delete(f_rec, j), drive.recruit_Hz)
         theta = min(a + b * f_rec[j], float(drive.recruit_Hz.max()))

@@ -282,7 +282,8 @@ def test_reconstructed_units_fire_like_the_true_ones(truth, pool):
         e.append(m.nrmse_percent)
         r2.append(m.r2)
     assert len(e) == int(np.sum(truth.counts >= 3)) - N_DEC           # 45 undecomposed firing units
-    # measured: median nRMSE 4.0 % (max 7.3 %), mean r^2 0.990 over the 45 undecomposed units. 8 % is
+    # measured: median nRMSE 3.0 % (max 5.2 %), mean r^2 0.994 over the 45 undecomposed units (drive
+    # unsmoothed: 3.1 %, max 6.2 %; a fixed 1.5 s Hann smoothing gave 13.5 %). 8 % is
     # twice that and below the issue's 10 % aim for real units (which carry their own ISI noise)
     assert np.median(e) < 8.0, np.median(e)
     assert np.mean(r2) > 0.95, np.mean(r2)
@@ -792,3 +793,71 @@ def test_leave_one_out_with_hysteresis_changes_only_the_predicted_trains(truth, 
     assert [m.n_discharges for m in h.metrics] == [m.n_discharges for m in loo.metrics]
     assert h.column("onset_error_s") == pytest.approx(loo.column("onset_error_s"))   # recruitment kept
     assert any(not np.array_equal(a, b) for a, b in zip(h.predicted, loo.predicted))
+
+
+# ----------------------------------------------------------------------------- 7. the drive's smoothing
+
+def test_smooth_drive_keeps_precise_data_and_bridges_gaps():
+    t = np.arange(0.0, 10.0, rc.GRID_DT_S)
+    trap = np.interp(t, [0.0, 2.0, 3.0, 6.0, 8.0, 10.0], [0.0, 0.0, 10.0, 10.0, 2.0, 2.0])
+    d = trap.copy()
+    d[:50] = np.nan                                          # no unit active yet
+    d[500:520] = np.nan                                      # a gap inside the span
+    w = np.where(np.isfinite(d), 1e6, 0.0)                   # units that agree to 1 mHz
+    out = rc.smooth_drive(d, w, rc.DEFAULT_DRIVE_ROUGHNESS)
+    assert np.all(np.isnan(out[:50]))                        # outside the data's span: still no drive
+    inside = np.arange(50, t.size)
+    assert np.all(np.isfinite(out[inside]))                  # the gap is bridged
+    # precise data keeps its corners: measured 0.05 Hz at most (a 10 Hz step over 1 s)
+    assert np.max(np.abs(out[inside] - trap[inside])) < 0.2
+    np.testing.assert_array_equal(rc.smooth_drive(d, w, 0.0), d)   # 0: off
+
+
+def test_smooth_drive_smooths_scattered_data_more():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 10.0, rc.GRID_DT_S)
+    truth = np.interp(t, [0.0, 3.0, 7.0, 10.0], [0.0, 12.0, 12.0, 0.0])
+    d = truth + rng.normal(0.0, 2.0, t.size)
+    errs = [np.sqrt(np.mean((rc.smooth_drive(d, np.full(t.size, n / 4.0), rc.DEFAULT_DRIVE_ROUGHNESS) - truth) ** 2))
+            for n in (4e8, 10.0)]                           # precisions: 4e8 units, 10 units of 2 Hz spread
+    # measured 1.27 (precise: followed, noise and all) and 0.32 Hz (scattered: smoothed) against
+    # the noise's 2 Hz
+    assert errs[0] > 1.0 and errs[1] < 0.5, errs
+
+
+def _drive_mismatch(a, b, duration_s, roughness, t0, t1):
+    """RMS difference (Hz) of the drives read from two sets of units, after their gauges (mean offsets)."""
+    da = rc.common_drive(a, duration_s, roughness=roughness)
+    db = rc.common_drive(b, duration_s, roughness=roughness)
+    m = np.isfinite(da.drive_Hz) & np.isfinite(db.drive_Hz) & (da.time_s > t0) & (da.time_s < t1)
+    d = da.drive_Hz[m] - db.drive_Hz[m]
+    return float(np.sqrt(np.mean((d - d.mean()) ** 2)))
+
+
+def test_disjoint_units_read_the_same_drive_once_smoothed(noisy_truth):
+    # the property the smoothing is for: the drive is the contraction's, not the decomposition's
+    firing = np.flatnonzero(noisy_truth.counts >= 3)
+    a = [noisy_truth.spikes.unit(int(i)) for i in firing[0::2]]
+    b = [noisy_truth.spikes.unit(int(i)) for i in firing[1::2]]
+    raw = _drive_mismatch(a, b, DUR, 0.0, 1.5, 9.0)
+    smooth = _drive_mismatch(a, b, DUR, rc.DEFAULT_DRIVE_ROUGHNESS, 1.5, 9.0)
+    # measured 0.32 -> 0.18 Hz (seeds 1, 2: 0.31 -> 0.16, 0.43 -> 0.24)
+    assert smooth < 0.75 * raw, (raw, smooth)
+
+
+@pytest.mark.data
+def test_two_decompositions_read_the_same_drive_once_smoothed():
+    from neuromech.loaders import load_decomposed_mat
+
+    d, h = (rc.recording_trains(load_decomposed_mat(real_mat(f"{n}.mat"))) for n in ("TA_35_D", "TA_35_H"))
+    raw = _drive_mismatch(d, h, 34.0, 0.0, 4.0, 28.0)
+    smooth = _drive_mismatch(d, h, 34.0, rc.DEFAULT_DRIVE_ROUGHNESS, 4.0, 28.0)
+    # one contraction decomposed twice; measured 0.63 -> 0.37 Hz
+    assert smooth < 0.75 * raw, (raw, smooth)
+
+
+def test_drive_roughness_is_checked():
+    from neuromech.errors import InputError
+
+    with pytest.raises(InputError, match="drive_roughness_s4_per_Hz2"):
+        nm.load_preset("tibialis_caillet", {"reconstruction.drive_roughness_s4_per_Hz2": -1.0})
