@@ -34,7 +34,7 @@ from .store import open_store
 from .study import Study, load_study
 from .worker import run_chunk, task_spec
 
-__all__ = ["run_study", "plan_chunks", "check_scheduler", "default_workers"]
+__all__ = ["run_study", "map_tasks", "plan_chunks", "check_scheduler", "default_workers"]
 
 #: Seconds to wait for a scheduler to answer before calling it unreachable.
 CONNECT_TIMEOUT_S = 3.0
@@ -150,6 +150,35 @@ def _connect(scheduler, workers, processes):
                            silence_logs=logging.CRITICAL, preload=["batch._dask_setup"])
     client = Client(cluster, set_as_default=False)
     return client, cluster, f"LocalCluster({n} workers, {'processes' if processes else 'threads'})"
+
+
+def map_tasks(fn, tasks: dict, *, workers: int | None = None, scheduler: str | None = None,
+              processes: bool = True):
+    """Run ``fn(*args)`` for each ``name -> args`` of ``tasks`` on the same Dask cluster as
+    :func:`run_study` (an embedded LocalCluster of ``workers`` single-threaded processes, or the
+    scheduler at ``scheduler``), yielding ``(name, result)`` as each finishes, in completion order.
+    For jobs that are not batch samples, e.g. whole studies under a set of overrides
+    (``benchmarks.paper_readings``). ``fn`` must be importable by the workers (a module-level
+    function); an exception in a task is raised here, with its name."""
+    from distributed import as_completed
+
+    if not tasks:
+        return
+    client, cluster, _ = _connect(scheduler, workers, processes)
+    try:
+        futs = {client.submit(fn, *args, key=f"{getattr(fn, '__name__', 'task')}-{name}-{uuid.uuid4().hex[:8]}",
+                              pure=False): name for name, args in tasks.items()}
+        for fut in as_completed(list(futs), loop=client.loop):
+            name = futs[fut]
+            try:
+                res = fut.result()
+            except Exception as e:  # noqa: BLE001 - re-raised with the task's name
+                raise RuntimeError(f"task {name!r} failed: {type(e).__name__}: {e}") from e
+            yield name, res
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _probe_workers(client) -> None:

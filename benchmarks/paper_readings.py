@@ -1,6 +1,6 @@
 """Issue 17: the paper's findings under its alternative readings (examples/studies/paper_readings.toml).
 
-    python -m benchmarks.paper_readings [STUDY.toml] [-o OUT] [--only NAME ...] [--workers N]
+    python -m benchmarks.paper_readings [STUDY.toml] [-o OUT] [--only NAME ...] [--workers N] [--scheduler ADDR]
 
 Each reading is a set of parameter overrides applied to the named presets (the studies load their
 presets through ``load_preset``; here it is wrapped so that the overrides are merged in, nothing
@@ -15,7 +15,10 @@ The decomposed-data guards (TA_35_D >= 0.95, GM_30 >= 0.90: Pearson r of the for
 recorded trains, ``reconstruction.predict_force`` on ``tibialis_caillet``, against the recorded
 force; GM_30 on 0-36 s) touch ``tibialis_caillet``, which only a reading listing it changes:
 ``--real-data NAME ...`` computes them for the named readings' overrides (needs ../shared/data).
-One process per reading (the wrap is per process), ``--workers`` at a time (default 1).
+The readings run as a batch on Dask through :func:`batch.runner.map_tasks`: an embedded LocalCluster
+of ``--workers`` single-threaded worker processes (default 1), or an existing cluster
+(``--scheduler tcp://HOST:PORT``), one task per reading (each task wraps ``load_preset`` in its
+worker for every study it runs, so readings never leak into each other).
 """
 from __future__ import annotations
 
@@ -24,8 +27,9 @@ import json
 import sys
 import time
 import tomllib
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+
+from neuromech.result import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_STUDY = ROOT / "examples" / "studies" / "paper_readings.toml"
@@ -90,6 +94,11 @@ def real_data_guard(overrides: dict) -> dict:
     return out
 
 
+def _order(allres: dict, readings: dict) -> list[str]:
+    """The readings in the study file's order (those no longer in it last), whatever order they finished in."""
+    return [n for n in readings if n in allres] + [n for n in allres if n not in readings]
+
+
 def markdown_table(allres: dict) -> str:
     """The findings x readings table (1 = holds), one row a finding, the held counts last."""
     names = list(allres)
@@ -110,7 +119,8 @@ def main(argv=None) -> int:
     ap.add_argument("study", nargs="?", default=str(DEFAULT_STUDY))
     ap.add_argument("-o", "--out", default="out/paper_readings")
     ap.add_argument("--only", nargs="*")
-    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=1, help="worker processes of the embedded Dask LocalCluster")
+    ap.add_argument("--scheduler", metavar="ADDR", help="an existing Dask scheduler instead, e.g. tcp://HOST:8786")
     ap.add_argument("--table", action="store_true", help="print OUT/readings.json as a markdown table, run nothing")
     ap.add_argument("--real-data", nargs="*", metavar="NAME", help="only the decomposed-data guards of these readings")
     a = ap.parse_args(argv)
@@ -118,7 +128,7 @@ def main(argv=None) -> int:
         cfg = tomllib.loads(Path(a.study).read_text())
         Path(a.out).mkdir(parents=True, exist_ok=True)
         res = {n: real_data_guard(cfg["readings"][n].get("overrides", {})) for n in (a.real_data or ["baseline"])}
-        (Path(a.out) / "real_data_guard.json").write_text(json.dumps(res, indent=1) + "\n")
+        atomic_write_text(Path(a.out) / "real_data_guard.json", json.dumps(res, indent=1) + "\n")
         for n, r in res.items():
             print(n, {k: round(v["r"], 4) for k, v in r.items()})
         return 0
@@ -132,15 +142,14 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     path = out / "readings.json"
     allres = json.loads(path.read_text()) if path.exists() else {}
-    with ProcessPoolExecutor(a.workers) as ex:
-        futs = {n: ex.submit(_run_reading, n, readings[n].get("overrides", {}),
-                             readings[n].get("presets", cfg["presets"]), cfg["studies"], str(out))
-                for n in names}
-        for n, f in futs.items():
-            allres[n] = f.result()
-            path.write_text(json.dumps(allres, indent=1) + "\n")
-            r = allres[n]
-            print(f"{n:36s} held {r['held']}/{r['total']}  ({r['wall_time_s']:.0f} s)", flush=True)
+    from batch.runner import map_tasks
+
+    tasks = {n: (n, readings[n].get("overrides", {}), readings[n].get("presets", cfg["presets"]), cfg["studies"],
+                 str(out.resolve())) for n in names}
+    for n, r in map_tasks(_run_reading, tasks, workers=a.workers, scheduler=a.scheduler):
+        allres[n] = r
+        atomic_write_text(path, json.dumps({k: allres[k] for k in _order(allres, readings)}, indent=1) + "\n")
+        print(f"{n:36s} held {r['held']}/{r['total']}  ({r['wall_time_s']:.0f} s)", flush=True)
     return 0
 
 

@@ -633,3 +633,19 @@ def test_large_design_check_shows_progress_only_when_asked(tmp_path, capsys):
     assert "checking samples" not in capsys.readouterr().err
     load_study(write(tmp_path, big), progress=True)
     assert "checking samples" in capsys.readouterr().err
+
+
+def _square_or_fail(x):
+    if x < 0:
+        raise ValueError("negative")
+    return x * x
+
+
+def test_map_tasks_runs_every_task_on_the_cluster_and_names_a_failure():
+    from batch.runner import map_tasks
+
+    got = dict(map_tasks(_square_or_fail, {"a": (2,), "b": (3,), "c": (4,)}, workers=2, processes=False))
+    assert got == {"a": 4, "b": 9, "c": 16}
+    with pytest.raises(RuntimeError, match="task 'bad' failed: ValueError: negative"):
+        dict(map_tasks(_square_or_fail, {"ok": (1,), "bad": (-1,)}, workers=1, processes=False))
+    assert list(map_tasks(_square_or_fail, {})) == []
