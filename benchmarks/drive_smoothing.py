@@ -1,7 +1,8 @@
 """How the common drive's smoothing was chosen (issue 12): ``python -m benchmarks.drive_smoothing
 [--force] [--out FILE]`` (needs ../shared/data; ~1 min, ~8 min with ``--force``).
 
-For each penalty ``reconstruction.drive_roughness_s4_per_Hz2`` (0 = unsmoothed):
+For each penalty ``reconstruction.drive_roughness_s4_per_Hz2`` (0 = unsmoothed), as it was chosen:
+without the onset transient (``reconstruction.onset_transient = false``; that was chosen after):
 
 * the leave-one-out (held-out units: each unit predicted from the others) on TA_35_D, TA_35_H and
   GM_30 (0-36 s): the median nRMSE of each and their mean, the selection criterion;
@@ -48,7 +49,8 @@ def synthetic(isi_cv: float, seed: int = 0, n_pool: int = 100, n_dec: int = 20, 
 
 def synthetic_error(truth, penalty: float) -> float:
     p, mus, spikes, dec, dur = truth
-    pool = rc.reconstruct_pool([spikes.unit(int(i)) for i in dec], mus, p.override({KEY: penalty}), dur)
+    pool = rc.reconstruct_pool([spikes.unit(int(i)) for i in dec], mus,
+                               p.override({KEY: penalty, "reconstruction.onset_transient": False}), dur)
     grid = metrics.discharge_rate_grid(dur)
     counts = spikes.counts()
     return float(np.median([metrics.unit_match(spikes.unit(i), pool.spikes.unit(i), grid).nrmse_percent
@@ -59,7 +61,8 @@ def quick_force(trains, base, penalty: float, duration_s: float, t: np.ndarray) 
     """(grid of d0, samples): the force at F_max = 600 N for each d0."""
     out = []
     for d0 in np.arange(-7.0, 3.01, 0.25):
-        p = base.override({"mechanics.F_max_N": 600.0, "reconstruction.drive_offset_Hz": float(d0), KEY: penalty})
+        p = base.override({"mechanics.F_max_N": 600.0, "reconstruction.drive_offset_Hz": float(d0), KEY: penalty,
+                           "reconstruction.onset_transient": False})
         res, _ = rc.predict_force(trains, p, duration_s, dt_s=5e-4, output_dt_s=0.01)
         out.append(np.interp(t, res.time_s, res.force_N))
     return np.array(out)
@@ -102,7 +105,9 @@ def main(argv=None) -> int:
             r = rec[n]
             d = r.duration_s if t1 is None else t1
             trains = tr[n] if t1 is None else [x[x < t1] for x in tr[n]]
-            loo[n] = rc.leave_one_out(trains, r.time_s, r.force, d, drive_roughness_s4_per_Hz2=pen).summary()
+            # as the penalty was chosen: before the onset transient (chosen after it, on this penalty)
+            loo[n] = rc.leave_one_out(trains, r.time_s, r.force, d, drive_roughness_s4_per_Hz2=pen,
+                                      onset_transient=False).summary()
         row = {"penalty": pen,
                "loo_median_nrmse_percent": {n: s["median_nrmse_percent"] for n, s in loo.items()},
                "loo_mean_r2": {n: s["mean_r2"] for n, s in loo.items()},

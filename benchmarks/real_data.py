@@ -161,7 +161,8 @@ def main(argv=None) -> int:
         trains = tr[n] if t1 is None else [x[x < t1] for x in tr[n]]
         t0 = time.perf_counter()
         L = leave_one_out(trains, r.time_s, r.force, d, hysteresis=hyst["hysteresis"], delta_f_Hz=hyst["delta_f_Hz"],
-                          drive_roughness_s4_per_Hz2=hyst["drive_roughness_s4_per_Hz2"])
+                          drive_roughness_s4_per_Hz2=hyst["drive_roughness_s4_per_Hz2"],
+                          onset_transient=hyst["onset_transient"])
         s = L.summary()
         s["wall_s"] = time.perf_counter() - t0
         s["caillet_2022"] = dict(zip(("nrmse_percent", "r2", "onset_error_s"), CAILLET_2022[n]))

@@ -290,7 +290,8 @@ def _cmd_validate_units(args) -> int:
     from neuromech.reconstruction import reconstruction_settings
     st = reconstruction_settings(params)   # the drive and hysteresis options shape the predicted trains too
     loo = leave_one_out(trains, ft, f, t1, field_name=args.recording, hysteresis=st["hysteresis"],
-                        delta_f_Hz=st["delta_f_Hz"], drive_roughness_s4_per_Hz2=st["drive_roughness_s4_per_Hz2"])
+                        delta_f_Hz=st["delta_f_Hz"], drive_roughness_s4_per_Hz2=st["drive_roughness_s4_per_Hz2"],
+                        onset_transient=st["onset_transient"])
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(LOO_COLUMNS)

@@ -183,6 +183,8 @@ def _schema() -> dict[str, Field]:
         "reconstruction.drive_roughness_s4_per_Hz2": Field(float, 0.0, 1e4, doc="weight of the common "
                                                            "drive's squared second derivative in its "
                                                            "smoothing (0: off)"),
+        "reconstruction.onset_transient": Field(bool, doc="reconstructed units carry the decomposed "
+                                                "units' rate transient after recruitment (default true)"),
         "reconstruction.hysteresis": Field(str, choices=HYSTERESIS_MODES, doc="recruitment-derecruitment "
                                            "hysteresis of the reconstructed units (default none)"),
         # delta F of human motoneurons: 0-8 pps in the paired-unit literature; 20 Hz is far past it
@@ -218,7 +220,7 @@ OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervati
                        "anatomy.innervation_ratio_range", "anatomy.innervation_profile",
                        "twitch.scale_by_fibres", "mechanics.pi_c", "calcium.release", "simulation.dt_s", "reconstruction.drive_offset_Hz",
                        "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz",
-                       "reconstruction.drive_roughness_s4_per_Hz2", "reconstruction.hysteresis", "reconstruction.delta_f_Hz",
+                       "reconstruction.drive_roughness_s4_per_Hz2", "reconstruction.onset_transient", "reconstruction.hysteresis", "reconstruction.delta_f_Hz",
                        "fatigue.enabled",
                        *(f"fatigue.{t}.{k}" for t in TYPES for k in ("fatigue_per_discharge",
                                                                     "recovery_time_constant_s")))

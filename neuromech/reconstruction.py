@@ -35,7 +35,11 @@ This module builds them from the decomposed trains alone (never the force):
 4. **Trains of the others**: a unit is recruited when ``D(t) >= theta_i`` and derecruited when
    ``D(t) < theta_d(theta_i)``; while recruited it fires at ``max(D(t) - c(theta_i), min_rate)``
    capped at eq 2's ``PFR_i``, its discharges where the integral of the rate crosses a whole number
-   (deterministic; the first at the recruitment instant).
+   (deterministic; the first at the recruitment instant). Over the first second after each
+   recruitment the rate also carries the decomposed units' **onset transient**
+   (:func:`onset_transient`: how far their instantaneous rate sits from ``D - c_k`` in each 0.1 s
+   after their first discharge, the median over units; on these records they start 1-2.4 Hz
+   slower; ``[reconstruction] onset_transient``, default true).
 5. **Optional persistent-inward-current hysteresis** (``[reconstruction] hysteresis = "delta_f"``;
    default ``"none"``: item 4 as written). Motoneurons' persistent inward currents make a unit
    derecruit at a lower drive than it was recruited at and fire faster on the way down at the same
@@ -69,7 +73,7 @@ from .spikes import SpikeTrains
 
 __all__ = ["GRID_DT_S", "MIN_DISCHARGES", "CommonDrive", "common_drive", "RateLaw", "rate_law",
            "PoolReconstruction", "reconstruct_pool", "train_from_rate", "unit_train",
-           "reconstruction_settings", "DeltaF", "estimate_delta_f", "held_drive", "HYSTERESIS_MODES",
+           "reconstruction_settings", "onset_transient", "DeltaF", "estimate_delta_f", "held_drive", "HYSTERESIS_MODES",
            "LITERATURE_DELTA_F_HZ", "LeaveOneOut", "leave_one_out", "recording_trains", "predict_force"]
 
 #: Time step of the drive estimate's grid, s (the Hann window is 400 ms: 10 ms resolves it).
@@ -101,13 +105,21 @@ DEFAULT_DRIVE_ROUGHNESS = 0.3
 RESIDUAL_VARIANCE_FLOOR_HZ2 = 0.05
 #: The residual variance is pooled over this window (s), the rate's own Hann width.
 RESIDUAL_POOL_S = 0.4
+#: The onset transient (module docstring, item 4): its length and bin width (s), and the fewest
+#: decomposed units a bin needs (else 0 there). Chosen on held-out units: the leave-one-out median
+#: nRMSE averaged over TA_35_D, TA_35_H and GM_30 (0-36 s) is 10.31 % without it and 9.74 / 9.79 /
+#: 9.75 / 9.69 / 9.80 % with 1 / 2 / 3 / 4 / 6 s (flat: the effect is the first second, so 1 s).
+ONSET_TRANSIENT_S = 1.0
+ONSET_BIN_S = 0.1
+MIN_ONSET_UNITS = 3
 
 
 def reconstruction_settings(params: Parameters) -> dict:
     """The ``[reconstruction]`` parameters with defaults: ``drive_offset_Hz`` (d0, default 0: the
     lowest decomposed units at the pool's first threshold), ``drive_gain_Hz_per_percent`` (s,
     default eq 2's gain of unit 1), ``min_rate_Hz`` (default :data:`DEFAULT_MIN_RATE_HZ`),
-    ``drive_roughness_s4_per_Hz2`` (default :data:`DEFAULT_DRIVE_ROUGHNESS`), ``hysteresis`` (default
+    ``drive_roughness_s4_per_Hz2`` (default :data:`DEFAULT_DRIVE_ROUGHNESS`), ``onset_transient``
+    (default true), ``hysteresis`` (default
     ``"none"``; module docstring, item 5) and ``delta_f_Hz`` (default
     None: estimated, :func:`estimate_delta_f`)."""
     r = dict(params.get("reconstruction", {}))
@@ -117,6 +129,7 @@ def reconstruction_settings(params: Parameters) -> dict:
     r.setdefault("drive_offset_Hz", 0.0)
     r.setdefault("min_rate_Hz", DEFAULT_MIN_RATE_HZ)
     r.setdefault("drive_roughness_s4_per_Hz2", DEFAULT_DRIVE_ROUGHNESS)
+    r.setdefault("onset_transient", True)
     r.setdefault("hysteresis", "none")
     r.setdefault("delta_f_Hz", None)
     if r["hysteresis"] not in HYSTERESIS_MODES:
@@ -372,6 +385,8 @@ class RateLaw:
     min_rate_Hz: float
     lo: float = -math.inf
     hi: float = math.inf
+    #: the onset transient (Hz) per :data:`ONSET_BIN_S` after a recruitment; () = none
+    onset_Hz: tuple = ()
 
     def offset(self, theta):
         th = np.asarray(theta, dtype=float)
@@ -397,14 +412,50 @@ def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return float(np.mean(y - x)), 1.0
 
 
-def rate_law(drive: CommonDrive, min_rate_Hz: float = DEFAULT_MIN_RATE_HZ) -> RateLaw:
+def rate_law(drive: CommonDrive, min_rate_Hz: float = DEFAULT_MIN_RATE_HZ,
+             trains: Sequence[np.ndarray] | None = None) -> RateLaw:
     """The offset and derecruitment lines over the decomposed units (fitted slopes, held inside
     their threshold range; cross-validated against unit slopes, i.e. one recruitment rate and one
-    hysteresis for all: leave-one-out median nRMSE 11.2 vs 13.8 % on TA_35_H, docs/real-data.md)."""
+    hysteresis for all: leave-one-out median nRMSE 11.2 vs 13.8 % on TA_35_H, docs/real-data.md).
+    With ``trains`` (the units ``drive`` was fitted to, same order): also their onset transient
+    (:func:`onset_transient`)."""
     th = drive.recruit_Hz
     c0, c1 = _line(th, drive.offset_Hz)
     d0, d1 = _line(th, drive.derecruit_Hz)
-    return RateLaw(c0, c1, d0, d1, float(min_rate_Hz), float(th.min()), float(th.max()))
+    onset = () if trains is None else tuple(float(x) for x in onset_transient(drive, trains, min_rate_Hz))
+    return RateLaw(c0, c1, d0, d1, float(min_rate_Hz), float(th.min()), float(th.max()), onset)
+
+
+def onset_transient(drive: CommonDrive, trains: Sequence[np.ndarray],
+                    min_rate_Hz: float = DEFAULT_MIN_RATE_HZ) -> np.ndarray:
+    """How decomposed units fire just after recruitment, against the rate law (Hz), shape
+    (ONSET_TRANSIENT_S / ONSET_BIN_S,): per bin of time since a unit's first discharge, the median
+    over units of the mean of (instantaneous rate - max(D - c_k, min rate)) while it fires; 0 in a
+    bin fewer than :data:`MIN_ONSET_UNITS` units inform. ``trains``: the units ``drive`` was fitted
+    to, in its order. The instantaneous rate (1/ISI held), not the smoothed one: the 400 ms window
+    would smear the very onset it measures."""
+    from .metrics import instantaneous_rate
+
+    t = drive.time_s
+    n_bins = int(round(ONSET_TRANSIENT_S / ONSET_BIN_S))
+    rows = np.full((len(trains), n_bins), np.nan)
+    for k, tr in enumerate(trains):
+        tau = t - tr[0]
+        sel = (tau >= 0.0) & (tau < n_bins * ONSET_BIN_S)
+        if not sel.any():
+            continue
+        inst = instantaneous_rate(tr, t[sel])
+        law = np.maximum(drive.drive_Hz[sel] - drive.offset_Hz[k], min_rate_Hz)
+        ok = (inst > 0) & np.isfinite(law)
+        b = np.minimum((tau[sel] / ONSET_BIN_S).astype(np.int64), n_bins - 1)
+        for j in np.unique(b[ok]):
+            m = ok & (b == j)
+            rows[k, j] = float(np.mean(inst[m] - law[m]))
+    n = np.sum(np.isfinite(rows), axis=0)
+    out = np.zeros(n_bins)
+    for j in np.flatnonzero(n >= MIN_ONSET_UNITS):
+        out[j] = float(np.median(rows[np.isfinite(rows[:, j]), j]))
+    return out
 
 
 def train_from_rate(time_s: np.ndarray, rate_Hz: np.ndarray, active: np.ndarray,
@@ -463,7 +514,7 @@ def unit_train(drive: CommonDrive, law: RateLaw, theta_Hz: float, peak_rate_Hz: 
         idx = np.maximum.accumulate(np.where(fill != 0, np.arange(D.size), 0))
         held = fill[idx]
         state = (held == 1) & (np.arange(D.size) >= nz[0])
-    rate = np.clip(E - float(law.offset(theta_Hz)), law.min_rate_Hz, peak_rate_Hz)
+    rate = E - float(law.offset(theta_Hz))
     # recruitment instants between samples: where D crosses theta (linear in between)
     t = drive.time_s
     prev = np.concatenate([[D[0]], D[:-1]])
@@ -471,6 +522,14 @@ def unit_train(drive: CommonDrive, law: RateLaw, theta_Hz: float, peak_rate_Hz: 
         frac = np.where(np.isfinite(prev) & (D > prev), (theta_Hz - prev) / (D - prev), 1.0)
     onset = t - (1.0 - np.clip(np.nan_to_num(frac, nan=1.0), 0.0, 1.0)) * (t[1] - t[0])
     onset[0] = t[0]
+    if law.onset_Hz:                     # the onset transient after each recruitment
+        kern = np.asarray(law.onset_Hz)
+        starts = np.flatnonzero(np.diff(np.concatenate([[0], state.astype(np.int8)])) == 1)
+        for i in starts:
+            tau = t[i:] - onset[i]
+            n = int(np.searchsorted(tau, kern.size * ONSET_BIN_S))
+            rate[i:i + n] = rate[i:i + n] + kern[np.minimum((tau[:n] / ONSET_BIN_S).astype(np.int64), kern.size - 1)]
+    rate = np.clip(rate, law.min_rate_Hz, peak_rate_Hz)
     return train_from_rate(t, rate, state, onset)
 
 
@@ -548,7 +607,7 @@ def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Param
                          "decomposed units", f">= {len(trains)}")
     st = reconstruction_settings(params)
     drive = common_drive(used_trains, duration_s, roughness=st["drive_roughness_s4_per_Hz2"])
-    law = rate_law(drive, st["min_rate_Hz"])
+    law = rate_law(drive, st["min_rate_Hz"], used_trains if st["onset_transient"] else None)
     dF = None
     if st["hysteresis"] != "none":
         dF = (DeltaF(float(st["delta_f_Hz"]), "given") if st["delta_f_Hz"] is not None
@@ -640,7 +699,8 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
                   duration_s: float, metric_dt_s: float | None = None,
                   field_name: str = "spike trains", hysteresis: str = "none",
                   delta_f_Hz: float | None = None,
-                  drive_roughness_s4_per_Hz2: float = DEFAULT_DRIVE_ROUGHNESS) -> LeaveOneOut:
+                  drive_roughness_s4_per_Hz2: float = DEFAULT_DRIVE_ROUGHNESS,
+                  onset_transient: bool = True) -> LeaveOneOut:
     """Predict every decomposed unit j from the force and the other units (Caillet et al. 2022).
 
     From the others: the common drive, the rate law (offset and derecruitment lines) and the line
@@ -652,7 +712,8 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     persistent-inward-current hysteresis (module docstring, item 5), delta F ``delta_f_Hz`` or, if
     None, estimated from the pairs of the other units only (``"delta_f_derecruitment"``: the
     lowered derecruitment alone). ``drive_roughness_s4_per_Hz2``: the drive's smoothing, as
-    ``[reconstruction] drive_roughness_s4_per_Hz2``.
+    ``[reconstruction] drive_roughness_s4_per_Hz2``; ``onset_transient``: unit j's train carries
+    the others' onset transient, as ``[reconstruction] onset_transient``.
     """
     from .metrics import discharge_rate_grid, unit_match, RATE_GRID_DT_S
 
@@ -681,7 +742,7 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     for j in range(used.size):
         others = [used_trains[k] for k in range(used.size) if k != j]
         drive = common_drive(others, duration_s, roughness=drive_roughness_s4_per_Hz2)
-        law = rate_law(drive)
+        law = rate_law(drive, trains=others if onset_transient else None)
         a, b = _line(np.delete(f_rec, j), drive.recruit_Hz)
         theta = min(a + b * f_rec[j], float(drive.recruit_Hz.max()))
         if hysteresis != "none":

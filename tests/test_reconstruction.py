@@ -861,3 +861,48 @@ def test_drive_roughness_is_checked():
 
     with pytest.raises(InputError, match="drive_roughness_s4_per_Hz2"):
         nm.load_preset("tibialis_caillet", {"reconstruction.drive_roughness_s4_per_Hz2": -1.0})
+
+
+# ----------------------------------------------------------------------------- 8. the onset transient
+
+def _units_with_a_slow_start(slow_Hz=2.0, slow_s=0.4):
+    """12 units under a 20 Hz trapezoid drive, each firing as the rate law says except ``slow_Hz``
+    slower over the first ``slow_s`` after recruitment."""
+    t = np.arange(0.0, 12.0, 1e-3)
+    D = np.interp(t, [0, 1, 6, 8, 11, 12], [0, 0, 20, 20, 0, 0])
+    trains = []
+    for th in np.linspace(3.0, 14.0, 12):
+        act = D >= th
+        on = t[np.argmax(act)]
+        r = D - (th - 8.0) - np.where((t >= on) & (t < on + slow_s), slow_Hz, 0.0)
+        trains.append(rc.train_from_rate(t, np.clip(r, 3.0, None), act))
+    return trains
+
+
+def test_onset_transient_is_read_from_the_units():
+    trains = _units_with_a_slow_start()
+    k = rc.onset_transient(rc.common_drive(trains, 12.0), trains)
+    assert k.shape == (int(round(rc.ONSET_TRANSIENT_S / rc.ONSET_BIN_S)),)
+    # measured -1.5, -1.7, -1.7, -1.2 Hz in the first 0.4 s (the 2 Hz slow start, part of it taken
+    # into the units' offsets), 0.06-0.24 Hz after
+    assert np.all(k[:4] < -0.8) and np.all(np.abs(k[5:]) < 0.5), k
+
+
+def test_no_onset_transient_where_units_follow_eq_2(truth):
+    k = rc.onset_transient(rc.common_drive(truth.trains, DUR), truth.trains)
+    assert np.max(np.abs(k)) < 0.3, k               # measured at most 0.08 Hz
+
+
+def test_onset_transient_shapes_the_reconstructed_trains_and_can_be_switched_off(truth):
+    on = rc.reconstruct_pool(truth.trains, truth.muscle, truth.params, DUR)
+    off = rc.reconstruct_pool(truth.trains, truth.muscle,
+                              truth.params.override({"reconstruction.onset_transient": False}), DUR)
+    assert on.law.onset_Hz and not off.law.onset_Hz
+    slow = _units_with_a_slow_start()
+    d = rc.common_drive(slow, 12.0)
+    law_on = rc.rate_law(d, trains=slow)
+    law_off = rc.rate_law(d)
+    a, b = rc.unit_train(d, law_on, 9.0), rc.unit_train(d, law_off, 9.0)
+    # the same recruitment; a slower first 0.4 s (fewer discharges there)
+    assert a[0] == b[0]
+    assert np.sum(a < a[0] + 0.4) < np.sum(b < b[0] + 0.4)
