@@ -38,7 +38,7 @@ This module builds them from the decomposed trains alone (never the force):
    (deterministic; the first at the recruitment instant). Over the first second after each
    recruitment the rate also carries the decomposed units' **onset transient**
    (:func:`onset_transient`: how far their instantaneous rate sits from ``D - c_k`` in each 0.1 s
-   after their first discharge, the median over units; on these records they start 1-2.4 Hz
+   after their first discharge, the median over units; on these records they start 1.4-2.9 Hz
    slower; ``[reconstruction] onset_transient``, default true).
 5. **Optional persistent-inward-current hysteresis** (``[reconstruction] hysteresis = "delta_f"``;
    default ``"none"``: item 4 as written). Motoneurons' persistent inward currents make a unit

@@ -906,3 +906,20 @@ def test_onset_transient_shapes_the_reconstructed_trains_and_can_be_switched_off
     # the same recruitment; a slower first 0.4 s (fewer discharges there)
     assert a[0] == b[0]
     assert np.sum(a < a[0] + 0.4) < np.sum(b < b[0] + 0.4)
+
+
+def test_onset_transient_setting_reaches_validate_units(tmp_path, capsys):
+    trains = _units_with_a_slow_start()
+    mat = save_mat(tmp_path / "slow.mat", trains, duration_s=12.0)
+    t = np.arange(0.0, 12.0, 0.01)
+    force = save_force(tmp_path / "force.csv", t, np.interp(t, [0, 1, 6, 8, 11, 12], [0, 0, 200, 200, 0, 0]))
+    med = {}
+    for flag in ("true", "false"):
+        cfg = small_cfg(tmp_path / f"cfg_{flag}.toml", extra=f"reconstruction = {{ onset_transient = {flag} }}\n")
+        out = tmp_path / f"loo_{flag}.csv"
+        code, _, err = run(capsys, "validate-units", mat, "--muscle", cfg, "--force", force, "-o", out,
+                           "--spikes", tmp_path / f"sp_{flag}.csv")
+        assert code == 0, err
+        med[flag] = float(np.median(read_csv(out)[1][:, 2]))
+    # units that do start 2 Hz slow are predicted closer with the transient read from the others
+    assert med["true"] < med["false"], med
