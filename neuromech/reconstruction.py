@@ -23,7 +23,7 @@ This module builds them from the decomposed trains alone (never the force):
    (made monotone in first-discharge time), its derecruitment threshold ``D(t_last,k)``. Two
    lines fitted over the decomposed units carry what the recorded units say about the others: the
    offset ``c(theta) = c0 + c1 theta`` and the derecruitment threshold ``theta_d(theta)``
-   (hysteresis).
+   (hysteresis), the latter over the units seen to derecruit (:func:`rate_law`).
 3. **The pool.** Pool unit i (eq 1's ``RTE_i``, % MVC) gets the drive threshold
    ``theta_i = A + d0 + s RTE_i``: ``A`` is the mean of the three lowest decomposed thresholds
    (:func:`drive_anchor`: the drive's zero is arbitrary, its lowest recruits are not); ``d0`` (Hz,
@@ -417,11 +417,20 @@ def rate_law(drive: CommonDrive, min_rate_Hz: float = DEFAULT_MIN_RATE_HZ,
     """The offset and derecruitment lines over the decomposed units (fitted slopes, held inside
     their threshold range; cross-validated against unit slopes, i.e. one recruitment rate and one
     hysteresis for all: leave-one-out median nRMSE 11.2 vs 13.8 % on TA_35_H, docs/real-data.md).
-    With ``trains`` (the units ``drive`` was fitted to, same order): also their onset transient
+    The derecruitment line is fitted to the units seen to derecruit (last discharge >= 1 s before
+    the record's end); with none, ``theta_d = theta -`` :data:`LITERATURE_DELTA_F_HZ`. With
+    ``trains`` (the units ``drive`` was fitted to, same order): also their onset transient
     (:func:`onset_transient`)."""
     th = drive.recruit_Hz
     c0, c1 = _line(th, drive.offset_Hz)
-    d0, d1 = _line(th, drive.derecruit_Hz)
+    # derecruitment is seen only where a unit stops >= PAIR_END_MARGIN_S before the record ends: a
+    # record cut during the plateau (a --window, a calibration window) stops every unit without
+    # derecruiting it, and a line through those stops would derecruit every unit on the plateau
+    seen = drive.last_s <= float(drive.time_s[-1]) - PAIR_END_MARGIN_S
+    if seen.any():
+        d0, d1 = _line(th[seen], drive.derecruit_Hz[seen])
+    else:                               # none seen: the literature hysteresis (delta F)
+        d0, d1 = -LITERATURE_DELTA_F_HZ, 1.0
     onset = () if trains is None else tuple(float(x) for x in onset_transient(drive, trains, min_rate_Hz))
     return RateLaw(c0, c1, d0, d1, float(min_rate_Hz), float(th.min()), float(th.max()), onset)
 

@@ -923,3 +923,38 @@ def test_onset_transient_setting_reaches_validate_units(tmp_path, capsys):
         med[flag] = float(np.median(read_csv(out)[1][:, 2]))
     # units that do start 2 Hz slow are predicted closer with the transient read from the others
     assert med["true"] < med["false"], med
+
+
+# ----------------------------------------------------------------------------- 9. a record cut on the plateau
+
+def test_a_record_cut_on_the_plateau_does_not_derecruit_the_units(noisy_truth):
+    """Every unit fires to the cut (6 s, in the plateau): none is seen to derecruit, so the
+    derecruitment line is not fitted to the cut (that line would switch units off on the plateau)."""
+    cut = 6.0
+    trains = [x[x < cut] for x in noisy_truth.trains]
+    m = noisy_truth.result.time_s <= cut
+    out = rc.leave_one_out(trains, noisy_truth.result.time_s[m], noisy_truth.result.force_N[m], cut)
+    last = np.array([p[-1] for p in out.predicted])
+    # measured: every predicted train fires to 5.92-6.0 s (the recorded ones to 5.91-6.0 s), median
+    # nRMSE 7.8 %, mean r^2 0.94 (this smooth synthetic drive never dips to the cut-fitted line; the
+    # real record below does)
+    assert np.all(last > cut - 0.25), last
+    s = out.summary()
+    assert s["median_nrmse_percent"] < 12.0 and s["mean_r2"] > 0.9, s
+    law = rc.rate_law(rc.common_drive(trains, cut))
+    th = rc.common_drive(trains, cut).recruit_Hz
+    np.testing.assert_allclose(law.derecruit(th), th - rc.LITERATURE_DELTA_F_HZ)
+
+
+@pytest.mark.data
+def test_leave_one_out_of_a_real_record_cut_on_the_plateau():
+    from neuromech.loaders import load_decomposed_mat
+
+    rec = load_decomposed_mat(real_mat("TA_35_H.mat"))
+    cut = 20.0                                           # the plateau holds 10-21 s
+    trains = [x[x < cut] for x in rc.recording_trains(rec)]
+    keep = rec.time_s <= cut
+    s = rc.leave_one_out(trains, rec.time_s[keep], rec.force[keep], cut).summary()
+    # measured 10.2 % / 0.876; with the derecruitment line fitted to the cut: 29.4 % / 0.59 (the
+    # plateau's drive wobble switched the predicted units off). Bound: Caillet 2022's whole-record 14.9 %
+    assert s["median_nrmse_percent"] < 14.9 and s["mean_r2"] > 0.8, s
