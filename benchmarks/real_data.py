@@ -7,8 +7,8 @@ mechanics.pi_c=normalised_saturating``, docs/paper-fidelity.md; ``--set
 reconstruction.hysteresis=delta_f``, the persistent-inward-current hysteresis of
 :mod:`neuromech.reconstruction`). The leave-one-out does not use the force model (only the force
 at each unit's first discharge and the other units' trains): overrides leave it unchanged, except
-``reconstruction.hysteresis``, ``reconstruction.delta_f_Hz`` and ``reconstruction.drive_roughness_s4_per_Hz2``, which shape the left-out unit's
-predicted train too.
+``reconstruction.hysteresis``, ``reconstruction.delta_f_Hz``, ``reconstruction.drive_roughness_s4_per_Hz2``
+and ``reconstruction.onset_transient``, which shape the left-out unit's predicted train too.
 
 Force (NRMSE = RMSE / range of the recorded force, eq 29), each calibrated on one set of units and
 the force, then predicted from units the calibration did not see (``calibrate_subject`` ->
