@@ -435,6 +435,11 @@ def rate_law(drive: CommonDrive, min_rate_Hz: float = DEFAULT_MIN_RATE_HZ,
     return RateLaw(c0, c1, d0, d1, float(min_rate_Hz), float(th.min()), float(th.max()), onset)
 
 
+def _onset_bin(tau_s: np.ndarray, n_bins: int) -> np.ndarray:
+    """The onset-transient bin of each time since recruitment ``tau_s`` (>= 0, s)."""
+    return np.minimum((tau_s / ONSET_BIN_S).astype(np.int64), n_bins - 1)
+
+
 def onset_transient(drive: CommonDrive, trains: Sequence[np.ndarray],
                     min_rate_Hz: float = DEFAULT_MIN_RATE_HZ) -> np.ndarray:
     """How decomposed units fire just after recruitment, against the rate law (Hz), shape
@@ -456,7 +461,7 @@ def onset_transient(drive: CommonDrive, trains: Sequence[np.ndarray],
         inst = instantaneous_rate(tr, t[sel])
         law = np.maximum(drive.drive_Hz[sel] - drive.offset_Hz[k], min_rate_Hz)
         ok = (inst > 0) & np.isfinite(law)
-        b = np.minimum((tau[sel] / ONSET_BIN_S).astype(np.int64), n_bins - 1)
+        b = _onset_bin(tau[sel], n_bins)
         for j in np.unique(b[ok]):
             m = ok & (b == j)
             rows[k, j] = float(np.mean(inst[m] - law[m]))
@@ -537,7 +542,7 @@ def unit_train(drive: CommonDrive, law: RateLaw, theta_Hz: float, peak_rate_Hz: 
         for i in starts:
             tau = t[i:] - onset[i]
             n = int(np.searchsorted(tau, kern.size * ONSET_BIN_S))
-            rate[i:i + n] = rate[i:i + n] + kern[np.minimum((tau[:n] / ONSET_BIN_S).astype(np.int64), kern.size - 1)]
+            rate[i:i + n] = rate[i:i + n] + kern[_onset_bin(tau[:n], kern.size)]
     rate = np.clip(rate, law.min_rate_Hz, peak_rate_Hz)
     return train_from_rate(t, rate, state, onset)
 

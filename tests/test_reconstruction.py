@@ -941,9 +941,9 @@ def test_a_record_cut_on_the_plateau_does_not_derecruit_the_units(noisy_truth):
     assert np.all(last > cut - 0.25), last
     s = out.summary()
     assert s["median_nrmse_percent"] < 12.0 and s["mean_r2"] > 0.9, s
-    law = rc.rate_law(rc.common_drive(trains, cut))
-    th = rc.common_drive(trains, cut).recruit_Hz
-    np.testing.assert_allclose(law.derecruit(th), th - rc.LITERATURE_DELTA_F_HZ)
+    drive = rc.common_drive(trains, cut)
+    th = drive.recruit_Hz
+    np.testing.assert_allclose(rc.rate_law(drive).derecruit(th), th - rc.LITERATURE_DELTA_F_HZ)
 
 
 @pytest.mark.data
