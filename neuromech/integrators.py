@@ -14,8 +14,9 @@ The right-hand side of the mechanics is :func:`neuromech.mechanics.muscle_rhs_fu
 each unit's calcium (eq 5) is carried by its six exponential filter states
 (:mod:`neuromech.calcium`: ``dc_j/dt = -lambda_j c_j``, u = ``calcium_from_filters``). The spikes
 are handled as pieces: the model is integrated from one mark to the next, where a mark is a spike
-arrival (t_k + tau_D: the filters of the unit jump by ``calcium.BINOMIAL``; u itself is
-continuous, h(0) = 0), an instant where a unit's calcium crosses U_c (alpha switches, eq 6: with
+arrival (t_k + tau_D: the filters of the unit jump by ``calcium.BINOMIAL``, or are set to it under
+``calcium.release = "last"``; u itself is continuous under "sum", h(0) = 0, and falls back to U_r
+under "last"), an instant where a unit's calcium crosses U_c (alpha switches, eq 6: with
 exact switches alpha is a parameter of each piece, 0 or 1), or an output sample. The crossing
 instants depend on the spike times only: they are found before integrating, piece by piece on the
 exact calcium (a 25 us grid, then bisection to 1e-15 s). Inside a piece the right-hand side is
@@ -118,9 +119,12 @@ def check_no_fatigue(params: Parameters, solver: str) -> None:
 
 # ----------------------------------------------------------------------------- the pieces
 
-def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray) -> np.ndarray:
+def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray, release: str = "sum") -> np.ndarray:
     """(K, 6): the six filter states just after each arrival (eq 5 in filter form: decay by
-    exp(-lambda_j dt), then one release ``calcium.BINOMIAL``)."""
+    exp(-lambda_j dt), then one release ``calcium.BINOMIAL``, added (``release`` "sum") or
+    replacing what is left of the earlier ones ("last", docs/model.md))."""
+    if release == "last":
+        return np.tile(cal.BINOMIAL, (arrivals.size, 1))
     C = np.empty((arrivals.size, 6))
     c = np.zeros(6)
     prev = arrivals[0] if arrivals.size else 0.0
@@ -131,19 +135,22 @@ def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray) -> np.ndarray
     return C
 
 
-def calcium_crossings(arrivals: np.ndarray, ct: cal.CalciumType, t_end: float) -> tuple[np.ndarray, np.ndarray]:
+def calcium_crossings(arrivals: np.ndarray, ct: cal.CalciumType, t_end: float,
+                      release: str = "sum") -> tuple[np.ndarray, np.ndarray]:
     """Instants in (0, t_end) where the calcium of a unit with spike ``arrivals`` (s, sorted,
     tau_D included) crosses U_c (eq 5-6), and alpha (0/1) just after each. Shapes (n,), (n,).
 
     Between two arrivals u(t) = U_r + R sum_j C_j exp(-lambda_j (t - a_k)) exactly: each piece is
     sampled every :data:`CROSSING_GRID_S` at most, and each change of ``u >= U_c`` is bisected
     (60 halvings). Two crossings closer than the grid can be missed (u above U_c for < 25 us).
+    ``release`` "last": u falls back to U_r at every arrival (h(0) = 0), so an arrival where u was
+    at or above U_c is itself a crossing (alpha 0 just after it).
     """
     a = arrivals[arrivals < t_end]
     if a.size == 0:
         return np.empty(0), np.empty(0)
     lam = cal.filter_rates(ct.tau_1_s, ct.tau_2_s)
-    C = _filters_after_arrivals(a, lam)
+    C = _filters_after_arrivals(a, lam, release)
     L = np.diff(np.append(a, t_end))                        # piece lengths
     npts = np.maximum(2, np.ceil(L / CROSSING_GRID_S).astype(np.int64) + 1)
     piece = np.repeat(np.arange(a.size), npts)
@@ -157,19 +164,28 @@ def calcium_crossings(arrivals: np.ndarray, ct: cal.CalciumType, t_end: float) -
 
     o = on(s, piece)
     idx = np.flatnonzero((o[:-1] != o[1:]) & (piece[:-1] == piece[1:]))
-    if idx.size == 0:
-        return np.empty(0), np.empty(0)
-    k = piece[idx]
-    lo, hi, on_hi = s[idx].copy(), s[idx + 1].copy(), o[idx + 1]
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        same = on(mid, k) == on_hi
-        hi = np.where(same, mid, hi)
-        lo = np.where(same, lo, mid)
-    return a[k] + hi, on_hi.astype(float)
+    tc, al = np.empty(0), np.empty(0)
+    if idx.size:
+        k = piece[idx]
+        lo, hi, on_hi = s[idx].copy(), s[idx + 1].copy(), o[idx + 1]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            same = on(mid, k) == on_hi
+            hi = np.where(same, mid, hi)
+            lo = np.where(same, lo, mid)
+        tc, al = a[k] + hi, on_hi.astype(float)
+    if release == "last" and ct.U_r < ct.U_c:
+        # the arrivals that reset a calcium at or above U_c: the last sample of each earlier piece
+        ends = np.cumsum(npts) - 1
+        drop = np.flatnonzero(o[ends[:-1]] & ~o[ends[:-1] + 1]) + 1
+        if drop.size:
+            tc, al = np.concatenate([tc, a[drop]]), np.concatenate([al, np.zeros(drop.size)])
+            order = np.argsort(tc, kind="stable")
+            tc, al = tc[order], al[order]
+    return tc, al
 
 
-def _marks(groups, params: Parameters, out_t: np.ndarray, smooth: bool):
+def _marks(groups, params: Parameters, out_t: np.ndarray, smooth: bool, release: str = "sum"):
     """Sorted (time, kind, group, value) of the run: kind 0 a spike arrival (the group's filters
     jump), 1 alpha of the group set to value, 2 the output sample ``group`` (an index)."""
     tau_D = params["calcium"]["tau_D_s"]
@@ -184,7 +200,7 @@ def _marks(groups, params: Parameters, out_t: np.ndarray, smooth: bool):
         gg.append(np.full(a.size, gi))
         vv.append(np.zeros(a.size))
         if not smooth:
-            tc, al = calcium_crossings(a, cts[groups.type_index[gi]], t_end)
+            tc, al = calcium_crossings(a, cts[groups.type_index[gi]], t_end, release)
             tt.append(tc)
             kk.append(np.ones(tc.size, int))
             gg.append(np.full(tc.size, gi))
@@ -266,7 +282,8 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     from .errors import finite_real
     from .memory import check_memory
     from .kernel import RECORD
-    from .simulate import _per_unit, _result_from_records, build_groups, check_physical, check_times, rest_state
+    from .simulate import (_per_unit, _result_from_records, build_groups, check_physical, check_times,
+                           release_reading, rest_state)
 
     t_wall = time.perf_counter()
     check_solver(solver)
@@ -299,7 +316,8 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
     out_dt = dt * rec_every
     out_t = np.arange(n_out + 1) * out_dt
     smooth = switches.sharpness is not None
-    mt, mk, mg, mv = _marks(groups, params, out_t, smooth)
+    release = release_reading(params)
+    mt, mk, mg, mv = _marks(groups, params, out_t, smooth, release)
     lengths = np.diff(np.unique(np.append(0.0, mt)))
     n_pieces = int(lengths.size)
     n_calls = n_pieces
@@ -341,8 +359,9 @@ def simulate_casadi(muscle: Muscle, spikes: SpikeTrains, params: Parameters, dur
             xcur = scale * np.asarray(xs).ravel()
             calls += m
             t = tm
-        if kind == 0:
-            xcur[PER_GROUP * gi + 2: PER_GROUP * gi + PER_GROUP] += cal.BINOMIAL
+        if kind == 0:   # a release arrives: added to the filters, or replacing them ("last")
+            c_g = xcur[PER_GROUP * gi + 2: PER_GROUP * gi + PER_GROUP]
+            c_g[:] = cal.BINOMIAL + (c_g if release == "sum" else 0.0)
         elif kind == 1:
             alpha[gi] = val
         else:

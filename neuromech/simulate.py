@@ -256,9 +256,6 @@ def simulate(muscle: Muscle, spikes: SpikeTrains, params: Parameters, duration_s
         if pi_c_reading(params) != "u_over_Uc":
             raise InputError("mechanics.pi_c", f"{pi_c_reading(params)!r} with solver {solver!r}",
                              "'u_over_Uc' (the other readings: solver 'kernel' only)")
-        if release_reading(params) != "sum":
-            raise InputError("calcium.release", f"{release_reading(params)!r} with solver {solver!r}",
-                             "'sum' (the other reading: solver 'kernel' only)")
         return dispatch(muscle, spikes, params, duration_s, dt_s, output_dt_s, lump, per_unit, solver, solver_options)
     t_wall = time.perf_counter()
     for name, flag in (("lump", lump), ("per_unit", per_unit)):

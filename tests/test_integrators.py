@@ -114,6 +114,47 @@ def test_crossings_lie_on_the_exact_calcium():
     assert tc.size == np.count_nonzero(on[1:] != on[:-1]) >= 6
 
 
+def test_crossings_under_release_last():
+    """calcium.release = "last": u = U_r + R h(t - t_last - tau_D), so an arrival that finds u at or
+    above U_c is itself a crossing (u falls back to U_r); every sign change of the closed form is
+    found, at U_c between arrivals, and a burst faster than the rise never crosses."""
+    p = load_preset("fusion_M1")
+    ct = cal.calcium_types(p)[0]
+    spikes = np.array([0.01, 0.03, 0.036, 0.1, 0.104, 0.108, 0.2, 0.3])
+    tc, al = integrators.calcium_crossings(spikes, ct, 0.5, "last")
+
+    def u(t):
+        t = np.atleast_1d(t)
+        i = np.searchsorted(spikes, t, side="right") - 1
+        h = cal.release_kernel(t - spikes[np.maximum(i, 0)], ct.tau_1_s, ct.tau_2_s)
+        return np.where(i >= 0, ct.U_r + ct.R * h, ct.U_r)
+
+    grid = np.arange(0.0, 0.5, 1e-6)
+    on = u(grid) >= ct.U_c
+    assert tc.size == np.count_nonzero(on[1:] != on[:-1]) == 10
+    at_arrival = np.isin(tc, spikes)
+    assert np.array_equal(tc[at_arrival], [0.03]) and al[at_arrival][0] == 0.0   # a reset from above
+    assert np.abs(u(tc[~at_arrival]) - ct.U_c).max() < 1e-9
+    assert np.array_equal(u(tc + 1e-7) >= ct.U_c, al == 1.0)
+    assert not np.any((tc > 0.1) & (tc < 0.108))    # 4 ms apart: each release is cut before U_c
+    summed, _ = integrators.calcium_crossings(spikes, ct, 0.5, "sum")
+    assert summed.size != tc.size
+
+
+def test_cvodes_agrees_with_kernel_under_release_last(fusion):
+    """Both readings of eq 5 through CVODES: under "last" the kernel (whose step straddles each
+    reset) converges to CVODES as its step shrinks (measured force NRMSE 2.5e-4 at 0.1 ms,
+    6.6e-5 at 50 us), and the readings differ by far more than that."""
+    p, m, sp, _ = fusion
+    last = p.override({"calcium.release": "last"})
+    r = nm.simulate(m, sp, last, 1.0, solver="cvodes")
+    k1 = nm.simulate(m, sp, last, 1.0)
+    k2 = nm.simulate(m, sp, last, 1.0, dt_s=5e-5)
+    summed = nm.simulate(m, sp, p.override({"calcium.release": "sum"}), 1.0)
+    assert nrmse(r.force_N, k2.force_N) < 0.5 * nrmse(r.force_N, k1.force_N) < 2.5e-4
+    assert nrmse(summed.force_N, r.force_N) > 100 * nrmse(r.force_N, k1.force_N)
+
+
 def test_default_path_is_the_kernel(fusion):
     p, m, sp, k = fusion
     r = nm.simulate(m, sp, p, 2.0, solver="kernel")

@@ -59,8 +59,8 @@ def test_pi_c_normalised_saturating_option():
 def test_release_last_option():
     """calcium.release = "last" (docs/paper-fidelity.md, A1 b): after each spike the calcium is
     U_r + R h(t - t_last - tau_D), the earlier releases dropped; the default sums them (eq 5 as a
-    convolution); the kernel's source without the option is unchanged; the CasADi integrators and
-    a bad value refuse it."""
+    convolution); the kernel's source without the option is unchanged; a bad value is refused (the
+    CasADi integrators take both readings: tests/test_integrators.py)."""
     import numpy as np
     import pytest
 
@@ -97,7 +97,4 @@ def test_release_last_option():
     assert "X[j * N_CAP + gg] = ev" in kernel.generate_source(
         kernel.KernelShape(64, 256, 1000, 10, "taylor", release="last"), "nm_chunk")
     with pytest.raises(InputError, match="calcium.release"):
-        from neuromech.simulate import simulate
-        simulate(m, SpikeTrains.from_lists([spikes] * m.n_units), last, 0.1, solver="cvodes")
-    with pytest.raises(InputError):
         base.override({"calcium.release": "first"})
