@@ -39,9 +39,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from . import calcium as cal
+from .errors import InputError
 from .parameters import TYPES, Parameters
 
 #: Per-type fatigue constants handed to the step (appended to scheme.TYPE_PARAMS when fatigue is on):
@@ -76,6 +78,25 @@ def release_integral(tau_1_s: float, tau_2_s: float) -> float:
     """I = int_0^inf h(s) ds (s) of eq 5's release kernel, in closed form from its six
     exponentials (:mod:`neuromech.calcium`): sum_j C(5, j) (-1)^j / lambda_j."""
     return float(np.sum(cal.BINOMIAL / cal.filter_rates(tau_1_s, tau_2_s)))
+
+
+def release_per_discharge(tau_1_s: float, tau_2_s: float, frequency_Hz, reading: str = "sum"):
+    """What one discharge of a regular train at ``frequency_Hz`` (Hz) adds to int q dt (s), so that
+    the mean release drive is f times it. ``reading`` (``calcium.release``, eq 5): "sum", every
+    release runs its course: I_T (:func:`release_integral`, whatever f); "last", the next discharge
+    (1/f later) replaces it: int_0^{1/f} h(s) ds = sum_j C(5, j) (-1)^j (1 - e^(-lambda_j / f)) / lambda_j.
+    ``frequency_Hz``: a number, a numpy array or a CasADi symbol (the result has its type)."""
+    if reading == "sum":
+        return release_integral(tau_1_s, tau_2_s)
+    if reading != "last":
+        raise InputError("calcium.release", repr(reading), '"sum" or "last"')
+    lam = cal.filter_rates(tau_1_s, tau_2_s)
+    if isinstance(frequency_Hz, (ca.SX, ca.MX, ca.DM)):
+        return sum(float(cal.BINOMIAL[j] / lam[j]) * (1.0 - ca.exp(-float(lam[j]) / frequency_Hz)) for j in range(6))
+    f = np.asarray(frequency_Hz, dtype=float)[..., None]
+    with np.errstate(divide="ignore"):
+        out = np.sum(cal.BINOMIAL / lam * -np.expm1(-lam / f), axis=-1)
+    return float(out) if out.ndim == 0 else out
 
 
 def type_constants(params: Parameters) -> np.ndarray:

@@ -11,7 +11,8 @@ mean force. Nothing physical is re-typed here:
   (:func:`neuromech.recruitment.recruitment_membership`);
 * fatigue (F1-F3, :mod:`neuromech.fatigue`): during the on-phase each unit's release drive q_i is
   frozen at its mean, q_i = f_j I_T m_i (every discharge contributes the release integral I_T,
-  :func:`neuromech.fatigue.release_integral`), and f_i is advanced by the exact step
+  :func:`neuromech.fatigue.release_integral`; under ``calcium.release`` = "last" only its part up
+  to the next discharge, :func:`neuromech.fatigue.release_per_discharge`), and f_i is advanced by the exact step
   :func:`neuromech.fatigue.step` (one step over the rise [0, settle_s], ``n_sub`` steps over the
   plateau window [settle_s, on_s]); over the off-phase q = 0 (recovery only);
 * force: at each plateau node the capacity-weighted linear force
@@ -43,7 +44,7 @@ from neuromech.anatomy import Muscle
 from neuromech.errors import InputError, check_int, finite_real
 from neuromech.parameters import TYPES, Parameters
 from neuromech.recruitment import Stimulation, Train, recruitment_fraction, recruitment_membership
-from neuromech.simulate import simulate
+from neuromech.simulate import release_reading, simulate
 
 #: Which stimulus sets the recruited fraction: eq 4 (intensity, mA) or eq 3 (pulse width, us).
 AMPLITUDES = ("intensity", "pulse_width")
@@ -214,7 +215,9 @@ class ContractionModel:
         self.n_states = share_g.size
         self.membership_width = 0.5 * float(share_g.max())
         const = fat.type_constants(params)                     # (4, 2): a, b per type
-        I_T = np.array([fat.release_integral(ct.tau_1_s, ct.tau_2_s) for ct in cal.calcium_types(params)])
+        self._calcium_types = cal.calcium_types(params)
+        self.release = release_reading(params)
+        I_T = np.array([fat.release_integral(ct.tau_1_s, ct.tau_2_s) for ct in self._calcium_types])
         self._a, self._b, self._I = const[type_g, 0], const[type_g, 1], I_T[type_g]
         self._share_T = np.array([muscle.share[muscle.type_index == k].sum() for k in range(len(TYPES))])
         t = tables
@@ -258,7 +261,7 @@ class ContractionModel:
         w = ca.DM(self.groups.share) * m * ca.mtimes(ca.DM(onehot), G_T)
         L_full = ca.dot(ca.DM(self._share_T), G_T)
         a, b = ca.DM(self._a), ca.DM(self._b)
-        q = fr * ca.DM(self._I) * m                            # mean release drive during the on-phase
+        q = fr * self._per_discharge(fr, onehot) * m           # mean release drive during the on-phase
         phi1 = lambda z: scheme._phi_exact(z)[0]               # noqa: E731
 
         def force(f):
@@ -276,6 +279,15 @@ class ContractionModel:
         if p.off_s > 0:
             f, _ = fat.step(f, 0.0, a, b, p.off_s, phi1)
         return ca.Function("contraction", [f0, x, fr], [f, F], ["f", "amplitude", "frequency_Hz"], ["f_next", "F_N"])
+
+    def _per_discharge(self, fr, onehot):
+        """Each group's release integral per discharge at frequency ``fr`` (s, (n, 1)): I_T under
+        "sum", a function of ``fr`` under "last" (:func:`neuromech.fatigue.release_per_discharge`)."""
+        if self.release == "sum":
+            return ca.DM(self._I)
+        per_type = ca.vertcat(*[fat.release_per_discharge(ct.tau_1_s, ct.tau_2_s, fr, self.release)
+                                for ct in self._calcium_types])
+        return ca.mtimes(ca.DM(onehot), per_type)
 
     def function(self) -> ca.Function:
         return self._fun

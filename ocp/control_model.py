@@ -10,7 +10,8 @@ contraction. This model sits between them, and re-types no physics:
   with its clip rounded, and the smooth membership m_g of groups of units adjacent in recruitment
   order (:func:`ocp.contraction.unit_groups`, :func:`neuromech.recruitment.recruitment_membership`);
 * fatigue (F1-F3, :mod:`neuromech.fatigue`): each group's release drive frozen at its mean over
-  the step, q_g = frequency x I_T x m_g, advanced by the exact step :func:`neuromech.fatigue.step`
+  the step, q_g = frequency x I_T x m_g (I_T cut at the next discharge under ``calcium.release`` =
+  "last", :func:`neuromech.fatigue.release_per_discharge`), advanced by the exact step :func:`neuromech.fatigue.step`
   with the rate a_T scaled by ``s`` (the estimator's fatigue-rate factor, 1 = nominal);
 * force: the plateau force of the recruited, fatigued groups F_ss = L R(L / L_full),
   L = sum_g share_g m_g capacity_g G_T(g), with G_T (fresh force per fibre share of type T at full
@@ -43,7 +44,7 @@ from neuromech.anatomy import Muscle
 from neuromech.errors import InputError, check_int
 from neuromech.parameters import TYPES, Parameters
 from neuromech.recruitment import Stimulation, Train, recruitment_fraction, recruitment_membership
-from neuromech.simulate import simulate
+from neuromech.simulate import release_reading, simulate
 
 from .contraction import amplitude_for_fraction, amplitude_limit, unit_groups
 
@@ -141,7 +142,8 @@ class ControlModel:
         self.n_groups = share_g.size
         self.membership_width = 0.5 * float(share_g.max())
         const = fat.type_constants(params)
-        I_T = np.array([fat.release_integral(ct.tau_1_s, ct.tau_2_s) for ct in cal.calcium_types(params)])
+        I_T = np.array([fat.release_per_discharge(ct.tau_1_s, ct.tau_2_s, self.frequency_Hz, release_reading(params))
+                        for ct in cal.calcium_types(params)])
         self._a, self._b, self._I = const[type_g, 0], const[type_g, 1], I_T[type_g]
         self._share_T = np.array([muscle.share[muscle.type_index == k].sum() for k in range(len(TYPES))])
         self.L_full = float(self._share_T @ response.G_N)

@@ -18,7 +18,8 @@ linear equations in (k_c,i, F_c,i) (eq 23 with the per-unit stiffness reading, s
 ``neuromech.simulate``), so they add up into one state pair. The surrogate keeps, per type,
 
 * an ON pool: the units fired by the current pulse, share ``w_T,j``; its calcium is the type's
-  calcium driven by a release at every pulse (6 filter states, eq 5), and
+  calcium driven by a release at every pulse (6 filter states, eq 5; ``calcium.release`` "sum":
+  the release adds to the residual, "last": it replaces it), and
 * an OFF pool: units fired before but not by the current pulse; no source (share 0), its calcium
   is the same filters *without* the current pulse's release (the residual of earlier ones).
 
@@ -60,7 +61,7 @@ from neuromech.errors import InputError
 from neuromech.mechanics import MechanicsParams, Switches
 from neuromech.parameters import TYPES, Parameters
 from neuromech.recruitment import recruitment_fraction, recruitment_membership, smooth_min
-from neuromech.simulate import muscle_parameter_vector, rest_state
+from neuromech.simulate import muscle_parameter_vector, release_reading, rest_state
 
 #: Which stimulus parameter sets the recruited fraction: eq 4 (intensity) or eq 3 (pulse width).
 AMPLITUDES = ("intensity", "pulse_width")
@@ -139,13 +140,14 @@ class Surrogate:
         self.switches = Switches(opts.sharpness, opts.F_scale_N, opts.rate_scale_per_s)
         self.calcium_types = [cal.calcium_types(params)[t] for t in self.types]
         self.tau_D_s = float(params["calcium"]["tau_D_s"])
+        self.release = release_reading(params)   # eq 5's reading: "sum" or "last"
         s = params["stimulation"]
         self.x_max = float(s["i_max_mA"] if amplitude == "intensity" else s["pw_max_us"])
         self.c123 = (s["c1"], s["c2"], s["c3"])
         self.membership_width = (opts.membership_width if opts.membership_width is not None
                                  else 0.5 * float(muscle.share.max()))
         self._S = np.array([np.where(muscle.type_index == t, muscle.share, 0.0) for t in self.types])
-        self._interval_cache: dict[int, ca.Function] = {}
+        self._interval_cache: dict[tuple, ca.Function] = {}
         self._exp_mode = "exact"  # scheme.TAYLOR_X_MAX is not guaranteed at dt ~ 1 ms
         self._gs = scheme.group_step_function(self.switches, exp_mode=self._exp_mode,
                                               activation_width=opts.activation_width)
@@ -212,7 +214,7 @@ class Surrogate:
         scheme places them inside a step) do not slide across step boundaries when a pulse time
         moves; only the rest of the interval stretches. Force samples at the step ends.
         """
-        key = (n_sub, K, float(L0))
+        key = (n_sub, K, float(L0), self.release)
         if key in self._interval_cache:
             return self._interval_cache[key]
         G = self.G
@@ -252,9 +254,12 @@ class Surrogate:
             k_on[g], k_off[g] = (1 - down) * k_on[g] + up * k_off[g], (1 - up) * k_off[g] + down * k_on[g]
             F_on[g], F_off[g] = (1 - down) * F_on[g] + up * F_off[g], (1 - up) * F_off[g] + down * F_on[g]
         B = ca.DM(cal.BINOMIAL)
-        c_on = [c[6 * g:6 * g + 6] + pulse * B for g in range(G)]   # the pulse's release arrives (eq 5)
+        if self.release == "last":   # the pulse's release replaces the residual (eq 5, "last")
+            c_on = [(1 - pulse) * c[6 * g:6 * g + 6] + pulse * B for g in range(G)]
+        else:                        # the pulse's release adds to it (eq 5, "sum")
+            c_on = [c[6 * g:6 * g + 6] + pulse * B for g in range(G)]
         c_off = [c[6 * g:6 * g + 6] for g in range(G)]              # OFF: without the current release
-        # calcium at the start; the release does not change it (h(0) = 0: sum of BINOMIAL = 0)
+        # calcium at the start: the residual's, as the forward kernel's u (either reading; h(0) = 0)
         u_on = [cal.calcium_from_filters(ca.sum1(c_off[g]), ct.U_r, ct.R) for g, ct in enumerate(self.calcium_types)]
         u_off = list(u_on)
         mus = ca.vertcat(x[0], x[1], x[2], x[3], sum(F_on) + sum(F_off))
