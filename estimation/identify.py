@@ -41,7 +41,8 @@ interval is too short when the estimate lands just below the clip and the truth 
 
 Fatigue (``fatigue.enabled = true``, :mod:`neuromech.fatigue`): every group also carries its
 fatigue state f, from fresh (f = 0) at the record's start, advanced by ``fatigue.step`` on the
-release of the step's exact mean calcium, its capacity on the group's k_max and F_max at mid-step
+release of the step's exact mean calcium (eq 5 under the set's ``calcium.release`` reading,
+:func:`estimation.surrogate.fine_calcium`), its capacity on the group's k_max and F_max at mid-step
 (as ``scheme.group_step_function(fatigue=True)``), its constants ``fatigue.type_constants`` of the
 identified values. FES with several intensities is then lumped per (intensity level, type), exact.
 Identifiable: per-type ``kappa_T`` (``fatigue.T.fatigue_per_discharge``), ``tau_rec_T``, and at

@@ -14,7 +14,10 @@ model (they come from :mod:`neuromech.mechanics`, :mod:`neuromech.scheme`,
    :func:`neuromech.recruitment.voluntary_spike_trains`), the exact calcium (six filters, sub-step
    spike placement) gives
      * ``ubar(f)``: the mean calcium (the decay rate of eq 23, 1/s); for a regular train it is
-       ``U_r + R f sum_j BINOMIAL_j / lambda_j``;
+       ``U_r + R f sum_j BINOMIAL_j / lambda_j`` under eq 5's default reading
+       (``calcium.release = "sum"``, every spike's release adds) and
+       ``U_r + R f sum_j BINOMIAL_j (1 - exp(-lambda_j / f)) / lambda_j`` under ``"last"`` (only
+       the newest spike's release counts: the mean of h over one interval 1/f);
      * ``G(f)``: the mean of the unit's force over the train, in units of ``F_max,i f_l``, from the
        exact linear eq 23 driven by the spiking calcium (isometric, no strain change).
    Both are fitted by low-degree polynomials in f (``G(0) = 0``, ``ubar(0) = U_r``), so they are
@@ -53,6 +56,7 @@ from neuromech import fatigue as fat
 from neuromech import mechanics as mech
 from neuromech import scheme
 from neuromech.parameters import Parameters
+from neuromech.simulate import release_reading
 
 #: Resolution of the exact calcium before it is averaged to the estimator's step, s.
 FINE_DT_S = 1e-4
@@ -84,29 +88,66 @@ def active_integral_np(u0: np.ndarray, u1: np.ndarray, U_c: float) -> np.ndarray
 
 
 def fine_calcium(times_s, ct: cal.CalciumType, tau_D_s: float, n_fine: int,
-                 fine_dt_s: float = FINE_DT_S) -> np.ndarray:
+                 fine_dt_s: float = FINE_DT_S, release: str = "sum") -> np.ndarray:
     """Exact calcium (eq 5) at ``m * fine_dt_s``, m = 0..n_fine; shape (n_fine + 1,) for one train,
     (n_trains, n_fine + 1) for a list of trains.
 
     Six linear filters (:mod:`neuromech.calcium`); a spike arriving at t_a inside (t_m, t_m+1]
-    adds ``filter_weights(t_m+1 - t_a)`` at t_m+1, as in the exact kernel.
+    takes effect at t_m+1 with ``filter_weights(t_m+1 - t_a)``, as in the exact kernel.
+    ``release`` (``calcium.release``, :func:`neuromech.simulate.release_reading`): ``"sum"`` adds
+    the weights to the filters (every release adds); ``"last"`` replaces the filters by them (only
+    the newest arrival counts; of two arrivals in one fine step the later one wins).
     """
+    if release not in ("sum", "last"):
+        raise ValueError(f"release reading {release!r}")
     single = len(times_s) == 0 or np.ndim(times_s[0]) == 0
     trains = [np.asarray(times_s, float)] if single else [np.asarray(t, float) for t in times_s]
+    lam = cal.filter_rates(ct.tau_1_s, ct.tau_2_s)
+    if release == "last":
+        return _fine_calcium_last(trains, ct, tau_D_s, n_fine, fine_dt_s, lam, single)
     inj = np.zeros((6, len(trains), n_fine + 1))
     for g, tr in enumerate(trains):
-        t_a = tr + tau_D_s
-        m = np.maximum(np.ceil(t_a / fine_dt_s - 1e-9).astype(np.int64) - 1, 0)
-        keep = m < n_fine
-        m, t_a = m[keep], t_a[keep]
+        m, t_a = _arrival_steps(tr, tau_D_s, n_fine, fine_dt_s)
         if m.size:
             w = cal.filter_weights((m + 1) * fine_dt_s - t_a, ct.tau_1_s, ct.tau_2_s)  # (n, 6)
             for j in range(6):
                 inj[j, g] = np.bincount(m + 1, weights=w[:, j], minlength=n_fine + 1)
-    d = np.exp(-cal.filter_rates(ct.tau_1_s, ct.tau_2_s) * fine_dt_s)
+    d = np.exp(-lam * fine_dt_s)
     c = np.zeros((len(trains), n_fine + 1))
     for j in range(6):
         c += lfilter([1.0], [1.0, -d[j]], inj[j], axis=-1)
+    u = cal.calcium_from_filters(c, ct.U_r, ct.R)
+    return u[0] if single else u
+
+
+def _arrival_steps(tr: np.ndarray, tau_D_s: float, n_fine: int, fine_dt_s: float):
+    """Fine step m (arrival in (t_m, t_m+1], as the kernel's ``_Events``) and arrival time of each
+    spike of one train, those at m >= n_fine dropped."""
+    t_a = tr + tau_D_s
+    m = np.maximum(np.ceil(t_a / fine_dt_s - 1e-9).astype(np.int64) - 1, 0)
+    keep = m < n_fine
+    return m[keep], t_a[keep]
+
+
+def _fine_calcium_last(trains, ct: cal.CalciumType, tau_D_s: float, n_fine: int, fine_dt_s: float,
+                       lam: np.ndarray, single: bool) -> np.ndarray:
+    """:func:`fine_calcium` under ``release = "last"``: at sample n the filters are those of the
+    newest arrival taking effect at or before n (``filter_weights`` at its sample m+1, then decayed
+    by ``exp(-lambda_j dt)`` per step), zero before the first."""
+    n = np.arange(n_fine + 1)
+    c = np.zeros((len(trains), n_fine + 1))
+    for g, tr in enumerate(trains):
+        m, t_a = _arrival_steps(tr, tau_D_s, n_fine, fine_dt_s)
+        if not m.size:
+            continue
+        order = np.argsort(m, kind="stable")   # ties in train order: the later spike wins, as the kernel
+        m, t_a = m[order], t_a[order]
+        w = cal.filter_weights((m + 1) * fine_dt_s - t_a, ct.tau_1_s, ct.tau_2_s)  # (k, 6)
+        k = np.searchsorted(m + 1, n, side="right") - 1   # newest arrival in effect at sample n
+        on = k >= 0
+        kk = k[on]
+        p = (n[on] - (m[kk] + 1)).astype(float)   # fine steps since it took effect
+        c[g, on] = np.sum(w[kk] * np.exp(-lam * fine_dt_s * p[:, None]), axis=1)
     u = cal.calcium_from_filters(c, ct.U_r, ct.R)
     return u[0] if single else u
 
@@ -124,7 +165,8 @@ def calcium_step_averages(trains, type_index, params: Parameters, step_s: float,
 
     ``trains``: a sequence of spike-time arrays (s); ``type_index``: the type (0..3) of each.
     Returns two arrays (n_trains, n_steps), in umol/L (= 1/s as rates of eq 23). Exact up to the
-    fine resolution ``fine_dt_s`` (``step_s`` must be a multiple of it).
+    fine resolution ``fine_dt_s`` (``step_s`` must be a multiple of it). Eq 5 under the parameter
+    set's ``calcium.release`` reading (:func:`fine_calcium`).
     """
     ratio = int(round(step_s / fine_dt_s))
     if ratio < 1 or abs(ratio * fine_dt_s - step_s) > 1e-9 * step_s:
@@ -132,6 +174,7 @@ def calcium_step_averages(trains, type_index, params: Parameters, step_s: float,
                             f"a multiple of {fine_dt_s:g} s")
     cts = cal.calcium_types(params)
     tau_D = params["calcium"]["tau_D_s"]
+    release = release_reading(params)
     n_fine = n_steps * ratio
     type_index = np.asarray(type_index, int)
     ub = np.empty((len(trains), n_steps))
@@ -141,7 +184,7 @@ def calcium_step_averages(trains, type_index, params: Parameters, step_s: float,
         if len(tr) == 0:
             ub[g], au[g] = ct.U_r, 0.0
             continue
-        u = fine_calcium(np.asarray(tr, float), ct, tau_D, n_fine, fine_dt_s)
+        u = fine_calcium(np.asarray(tr, float), ct, tau_D, n_fine, fine_dt_s, release)
         r, a = fine_step_coefficients(u, ct)
         ub[g] = r.reshape(n_steps, ratio).mean(axis=1)
         au[g] = a.reshape(n_steps, ratio).mean(axis=1)
@@ -211,11 +254,17 @@ class RateTable:
 def _table_key(params: Parameters, seed: int) -> str:
     # only the voluntary keys the tabulation reads: eq 1's a and RR do not change it (every trace
     # runs at E = 100 % > RR with Fr_min = PFR), so a threshold calibration reuses one table
+    # eq 5's reading (calcium.release) enters as release_reading's value, whether the set spells it
+    # or not: "sum" and "last" tables never share an entry. The "sum" key is the one of before the
+    # reading existed (no "release" entry), so its tables on disk stay valid.
     v = params["voluntary"]
-    keys = {"calcium": params["calcium"], "seed": seed,
+    calcium = {k: x for k, x in params["calcium"].items() if k != "release"}
+    keys = {"calcium": calcium, "seed": seed,
             "voluntary": {k: v[k] for k in ("PFR_1_Hz", "isi_cv", "refractory_s")},
             "fractions": _TABLE_FRACTIONS.tolist(), "trace": [_TABLE_TRACE_S, _TABLE_BURN_S, _TABLE_UNITS],
             "deg": [_G_DEGREE, _U_DEGREE], "fine": FINE_DT_S, "v": 3}
+    if release_reading(params) != "sum":
+        keys["release"] = release_reading(params)
     return hashlib.sha256(json.dumps(keys, sort_keys=True, default=float).encode()).hexdigest()[:20]
 
 
@@ -224,7 +273,8 @@ _TABLES: dict[str, RateTable] = {}
 
 def rate_table(params: Parameters, seed: int = 0) -> RateTable:
     """The :class:`RateTable` of a parameter set (computed once, cached in memory and on disk;
-    it depends on the calcium section and the voluntary PFR_1, isi_cv and refractory_s only)."""
+    it depends on the calcium section, eq 5's reading ``calcium.release`` included, and the voluntary
+    PFR_1, isi_cv and refractory_s only)."""
     from neuromech.kernel import cache_dir
 
     key = _table_key(params, seed)
@@ -257,6 +307,7 @@ def _tabulate(params: Parameters, seed: int):
     rates = _TABLE_FRACTIONS * float(v["PFR_1_Hz"])
     cts = cal.calcium_types(params)
     tau_D = params["calcium"]["tau_D_s"]
+    release = release_reading(params)   # eq 5's reading (fine_calcium); part of the table's key
     n_fine = int(round(_TABLE_TRACE_S / FINE_DT_S))
     skip = int(round(_TABLE_BURN_S / FINE_DT_S))
     muscle = nm.Muscle.from_table(np.ones(_TABLE_UNITS), ["S"] * _TABLE_UNITS, 1.0, 1.0)
@@ -271,7 +322,8 @@ def _tabulate(params: Parameters, seed: int):
             continue
         # every unit at exactly rate f: eq 2 with Fr_min = PFR = f, the model's own ISI law
         # (eq 1 fixed at the paper's a = 40, RR = 88 %, every threshold below E = 100 %: the table
-        # reads no other voluntary key, which is what its cache key holds)
+        # reads no other voluntary key, which is what its cache key holds, with the calcium section
+        # and its release reading)
         pf = params.override({"voluntary.Fr_min_Hz": float(f), "voluntary.PFR_1_Hz": float(f),
                               "voluntary.PFRD_Hz": 0.0, "voluntary.a": 40.0, "voluntary.RR_percent": 88.0})
         sp = nm.voluntary_spike_trains(muscle, drive, pf, _TABLE_TRACE_S, seed=seed + j)
@@ -279,7 +331,7 @@ def _tabulate(params: Parameters, seed: int):
         f_real.append(np.array([np.sum(tr >= _TABLE_BURN_S) for tr in trains])
                       / (_TABLE_TRACE_S - _TABLE_BURN_S))
         for t, ct in enumerate(cts):
-            u = fine_calcium(trains, ct, tau_D, n_fine)
+            u = fine_calcium(trains, ct, tau_D, n_fine, release=release)
             r, a = fine_step_coefficients(u, ct)
             ubar[t].append(r[:, skip:].mean(axis=1))
             gain[t].append(exponential_mean(r, a, FINE_DT_S, skip))

@@ -6,7 +6,8 @@ eq 6-8, alpha (contracting: u >= U_c), beta (relaxing) and gamma (relaxed), come
 simulation (``active_fraction``, ``relaxing_fraction``, ``relaxed_fraction``), sampled every 1 ms.
 
 As a check of the simulation kernel, alpha is also evaluated directly from eq 5-6 (sum of the
-release kernels of every spike, :func:`direct_active_fraction`) on the same samples.
+release kernels of every spike, or the newest spike's alone under ``calcium.release = "last"``,
+:func:`direct_active_fraction`) on the same samples.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from .. import calcium as cal
 from ..anatomy import Muscle
 from ..parameters import load_preset
 from ..recruitment import Drive, voluntary_spike_trains
-from ..simulate import simulate
+from ..simulate import release_reading, simulate
 from ..spikes import SpikeTrains
 from ._common import Stopwatch, out_folder, parameter_record, pyplot, save, write_summary
 
@@ -44,9 +45,13 @@ def direct_active_fraction(muscle: Muscle, spikes: SpikeTrains, params, t: np.nd
     """Fibre fraction with u_i(t) >= U_c,i (eq 5-6), evaluated spike by spike on the grid ``t``.
 
     ``t`` must be uniform. A spike's release is summed over ``horizon_s`` after it (the kernel is
-    below 1e-5 of its peak after 0.3 s for every Table 1 type). Shape of ``t``.
+    below 1e-5 of its peak after 0.3 s for every Table 1 type). Under ``calcium.release = "last"``
+    (:func:`neuromech.simulate.release_reading`) each sample takes only the release of its unit's
+    newest spike arrived (t_k + tau_D <= t; of equal arrivals the later in the train), none once
+    that one is ``horizon_s`` old. Shape of ``t``.
     """
     tau_D = params["calcium"]["tau_D_s"]
+    last = release_reading(params) == "last"
     cts = cal.calcium_types(params)
     dt = float(t[1] - t[0])
     lag = np.arange(int(np.ceil(horizon_s / dt)) + 1)
@@ -59,11 +64,21 @@ def direct_active_fraction(muscle: Muscle, spikes: SpikeTrains, params, t: np.nd
         units = unit_of[sel]
         first = np.ceil((spikes.times[sel] + tau_D - t[0]) / dt).astype(np.int64)
         idx = first[:, None] + lag[None, :]
-        s = t[0] + idx * dt - spikes.times[sel][:, None] - tau_D
-        val = ct.R * cal.release_kernel(s, ct.tau_1_s, ct.tau_2_s)
         ok = idx < t.size
         u = np.full((muscle.n_units, t.size), 0.0)
-        np.add.at(u, (np.broadcast_to(units[:, None], idx.shape)[ok], idx[ok]), val[ok])
+        where = (np.broadcast_to(units[:, None], idx.shape)[ok], idx[ok])
+        if last:
+            # the newest spike covering each (unit, sample): spikes are in time order within a unit
+            newest = np.full((muscle.n_units, t.size), -1, dtype=np.int64)
+            spike = np.broadcast_to(np.flatnonzero(sel)[:, None], idx.shape)
+            np.maximum.at(newest, where, spike[ok])
+            ui, si = np.nonzero(newest >= 0)
+            s = t[0] + si * dt - spikes.times[newest[ui, si]] - tau_D
+            u[ui, si] = ct.R * cal.release_kernel(s, ct.tau_1_s, ct.tau_2_s)
+        else:
+            s = t[0] + idx * dt - spikes.times[sel][:, None] - tau_D
+            val = ct.R * cal.release_kernel(s, ct.tau_1_s, ct.tau_2_s)
+            np.add.at(u, where, val[ok])
         members = np.flatnonzero(muscle.type_index == ti)
         active = (u[members] + ct.U_r) >= ct.U_c
         out += muscle.share[members] @ active
