@@ -391,7 +391,7 @@ def _cmd_calibrate(args) -> int:
         raise InputError("--target", f"{target!r}", f"{', '.join(LITERATURE)} or a CSV position,threshold_percent")
     _distinct({"-o": out, "--plot": plot}, target if target not in LITERATURE else None, args.muscle, "--target")
     params, _ = _load_muscle(args.muscle)
-    bounds = (1.0, None)
+    bounds = (0.1, None)
     if args.bounds:
         try:
             lo, hi = (float(x) for x in args.bounds.split(":"))
@@ -416,6 +416,6 @@ def register_calibrate(subparsers) -> None:
     s.add_argument("--target", required=True, metavar="TA|GM|FILE.csv",
                    help="literature distribution, or a CSV position,threshold_percent")
     s.add_argument("-o", "--output", required=True, metavar="calibrated.toml")
-    s.add_argument("--bounds", metavar="LO:HI", help="bounds on a (default: 1:e*RR, 1:239 for RR = 88)")
+    s.add_argument("--bounds", metavar="LO:HI", help="bounds on a (default: 0.1:e*RR, 0.1:239 for RR = 88)")
     s.add_argument("--plot", metavar="FIG.png", help="also save a figure")
     s.set_defaults(func=_cmd_calibrate)

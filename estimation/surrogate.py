@@ -88,7 +88,7 @@ def active_integral_np(u0: np.ndarray, u1: np.ndarray, U_c: float) -> np.ndarray
 
 
 def fine_calcium(times_s, ct: cal.CalciumType, tau_D_s: float, n_fine: int,
-                 fine_dt_s: float = FINE_DT_S, release: str = "sum") -> np.ndarray:
+                 fine_dt_s: float = FINE_DT_S, release: str = "last") -> np.ndarray:
     """Exact calcium (eq 5) at ``m * fine_dt_s``, m = 0..n_fine; shape (n_fine + 1,) for one train,
     (n_trains, n_fine + 1) for a list of trains.
 
@@ -255,16 +255,13 @@ def _table_key(params: Parameters, seed: int) -> str:
     # only the voluntary keys the tabulation reads: eq 1's a and RR do not change it (every trace
     # runs at E = 100 % > RR with Fr_min = PFR), so a threshold calibration reuses one table
     # eq 5's reading (calcium.release) enters as release_reading's value, whether the set spells it
-    # or not: "sum" and "last" tables never share an entry. The "sum" key is the one of before the
-    # reading existed (no "release" entry), so its tables on disk stay valid.
+    # or not: "sum" and "last" tables never share an entry
     v = params["voluntary"]
     calcium = {k: x for k, x in params["calcium"].items() if k != "release"}
-    keys = {"calcium": calcium, "seed": seed,
+    keys = {"calcium": calcium, "release": release_reading(params), "seed": seed,
             "voluntary": {k: v[k] for k in ("PFR_1_Hz", "isi_cv", "refractory_s")},
             "fractions": _TABLE_FRACTIONS.tolist(), "trace": [_TABLE_TRACE_S, _TABLE_BURN_S, _TABLE_UNITS],
-            "deg": [_G_DEGREE, _U_DEGREE], "fine": FINE_DT_S, "v": 3}
-    if release_reading(params) != "sum":
-        keys["release"] = release_reading(params)
+            "deg": [_G_DEGREE, _U_DEGREE], "fine": FINE_DT_S, "v": 4}
     return hashlib.sha256(json.dumps(keys, sort_keys=True, default=float).encode()).hexdigest()[:20]
 
 

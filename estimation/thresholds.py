@@ -207,14 +207,15 @@ def _target(target, n_units: int) -> tuple[np.ndarray, str]:
 
 
 def fit_threshold_slope(params: Parameters, target="TA", muscle: nm.Muscle | None = None,
-                        bounds=(1.0, None)) -> ThresholdFit:
+                        bounds=(0.1, None)) -> ThresholdFit:
     """Eq 1's ``a`` minimising the RMS difference, over the pool, between the model's force
     recruitment thresholds (:func:`model_force_thresholds`) and ``target``: a name of
     :data:`LITERATURE`, a CSV file (:func:`load_threshold_csv`), a function of the pool position
     x = i / N, or N thresholds (% MVC, non-decreasing with i).
 
-    ``bounds`` on ``a``: default (min(1, e RR / 10), e RR), the range over which eq 1 increases
-    with i (``None`` as the upper bound: e RR). The search is a log-spaced scan then a bounded
+    ``bounds`` on ``a``: default (min(0.1, e RR / 10), e RR), within the range (0, e RR] over which
+    eq 1 increases with i (``None`` as the upper bound: e RR; the lower bound was 1 until
+    2026-12-20, when eq 5's default reading moved the TA fit to a = 0.39). The search is a log-spaced scan then a bounded
     refinement (deterministic). ``muscle``: fit on this anatomy instead of the parameter set's own
     (the result's ``to_toml`` then refuses, since the file would hold the other anatomy)."""
     check_model_types(params, muscle)
@@ -225,8 +226,8 @@ def fit_threshold_slope(params: Parameters, target="TA", muscle: nm.Muscle | Non
         raise InputError("anatomy.n_units", f"{N}: eq 1 gives RTE = RR whatever a is", ">= 2 units")
     v = params["voluntary"]
     top = math.e * v["RR_percent"]
-    if isinstance(bounds, tuple) and bounds == (1.0, None) and top <= 1.0:
-        bounds = (top / 10, None)  # a tiny RR (< 0.37 %): the default lower bound follows it
+    if isinstance(bounds, tuple) and bounds == (0.1, None) and top <= 0.1:
+        bounds = (top / 10, None)  # a tiny RR (< 0.037 %): the default lower bound follows it
     lo, hi = _check_bounds(bounds, v["RR_percent"])
     goal, name = _target(target, N)
     if not np.all(np.isfinite(goal)) or goal.min() < 0 or goal.max() > 100:

@@ -1,18 +1,22 @@
 """Calcium dynamics (eq 5) and activation states (eq 6-8).
 
-Reading of eq 5 (docs/model.md): the calcium of unit i is its rest value plus the sum of one
-release per spike, each delayed by tau_D,
+Reading of eq 5 (docs/model.md, ``calcium.release``): the calcium of unit i is its rest value plus
+the release of its newest spike, delayed by tau_D (default "last": eq 5 as printed, one release;
+a new arrival replaces what is left of the previous one),
 
-    u_i(t) = U_r,i + R_i * sum_k h_i(t - t_k - tau_D),
-    h(s)   = (1 - exp(-s/tau_1))^5 * exp(-s/tau_2)  for s >= 0, else 0.
+    u_i(t) = U_r,i + R_i * h_i(t - t_last - tau_D),
+    h(s)   = (1 - exp(-s/tau_1))^5 * exp(-s/tau_2)  for s >= 0, else 0,
+
+or, with ``calcium.release = "sum"``, of the sum of one release per spike (a convolution),
+u_i(t) = U_r,i + R_i * sum_k h_i(t - t_k - tau_D).
 
 Expanding the fifth power, h is a sum of six exponentials,
 
     h(s) = sum_{j=0..5} C(5, j) (-1)^j exp(-lambda_j s),   lambda_j = j/tau_1 + 1/tau_2,
 
 so the calcium is carried exactly by six linear filter states c_j (decay by exp(-lambda_j dt) per
-step, a spike adds C(5, j) (-1)^j): :func:`filter_rates`, :func:`filter_weights`. Concentrations in
-umol/L as in the paper; times in s.
+step; a spike sets them to C(5, j) (-1)^j under "last", adds that under "sum"): :func:`filter_rates`,
+:func:`filter_weights`. Concentrations in umol/L as in the paper; times in s.
 """
 from __future__ import annotations
 
@@ -21,7 +25,7 @@ from math import comb
 
 import numpy as np
 
-from .parameters import TYPES, Parameters
+from .parameters import RELEASE_READINGS, TYPES, Parameters
 
 #: C(5, j) (-1)^j, j = 0..5: the weights of the six exponentials of h.
 BINOMIAL = np.array([comb(5, j) * (-1) ** j for j in range(6)], dtype=float)
@@ -82,12 +86,27 @@ def calcium_from_filters(filter_sum, U_r, R):
     return U_r + R * filter_sum
 
 
-def calcium(t_s: np.ndarray, spike_times_s: np.ndarray, ct: CalciumType, tau_D_s: float) -> np.ndarray:
-    """u(t) of eq 5 evaluated directly (sum over spikes), shape of ``t_s``. The reference."""
+def release_reading(params: Parameters) -> str:
+    """``calcium.release`` (default "last", docs/model.md): whether eq 5's releases replace ("last")
+    or add to ("sum") each other."""
+    return params["calcium"].get("release", "last")
+
+
+def calcium(t_s: np.ndarray, spike_times_s: np.ndarray, ct: CalciumType, tau_D_s: float,
+            release: str = "last") -> np.ndarray:
+    """u(t) of eq 5 evaluated directly, shape of ``t_s``: U_r + R h(t - t_last - tau_D) with the
+    newest arrival (``release`` "last"), or U_r + R sum_k h(t - t_k - tau_D) ("sum"). The reference."""
+    if release not in RELEASE_READINGS:
+        raise ValueError(f"release reading {release!r}")
     t = np.asarray(t_s, dtype=float)
+    arrivals = np.sort(np.asarray(spike_times_s, dtype=float)) + tau_D_s
+    if release == "last":
+        i = np.searchsorted(arrivals, t, side="right") - 1
+        h = release_kernel(t - arrivals[np.maximum(i, 0)], ct.tau_1_s, ct.tau_2_s) if arrivals.size else 0.0
+        return np.where(i >= 0, ct.U_r + ct.R * h, ct.U_r)
     out = np.full(t.shape, ct.U_r)
-    for tk in np.asarray(spike_times_s, dtype=float):
-        out += ct.R * release_kernel(t - tk - tau_D_s, ct.tau_1_s, ct.tau_2_s)
+    for a in arrivals:
+        out += ct.R * release_kernel(t - a, ct.tau_1_s, ct.tau_2_s)
     return out
 
 

@@ -80,7 +80,7 @@ def release_integral(tau_1_s: float, tau_2_s: float) -> float:
     return float(np.sum(cal.BINOMIAL / cal.filter_rates(tau_1_s, tau_2_s)))
 
 
-def release_per_discharge(tau_1_s: float, tau_2_s: float, frequency_Hz, reading: str = "sum"):
+def release_per_discharge(tau_1_s: float, tau_2_s: float, frequency_Hz, reading: str = "last"):
     """What one discharge of a regular train at ``frequency_Hz`` (Hz) adds to int q dt (s), so that
     the mean release drive is f times it. ``reading`` (``calcium.release``, eq 5): "sum", every
     release runs its course: I_T (:func:`release_integral`, whatever f); "last", the next discharge
@@ -121,10 +121,13 @@ def step(f0, q, a, b, dt, phi_1):
     return f0 + (a * q - (a * q + b) * f0) * dt * phi_1(x), x
 
 
-def release_bound(min_isi_s: float, tau_1_s: float, tau_2_s: float) -> float:
-    """An upper bound of q(t) = sum_k h(t - t_k) for a train whose discharges are at least
-    ``min_isi_s`` apart: the newest one gives at most max h, the j-th before it at most
+def release_bound(min_isi_s: float, tau_1_s: float, tau_2_s: float, release: str = "last") -> float:
+    """An upper bound of q(t) for a train whose discharges are at least ``min_isi_s`` apart. Under
+    ``release`` "last" (q = h(t - t_last)) it is max h whatever the spacing. Under "sum" (q =
+    sum_k h(t - t_k)) the newest one gives at most max h, the j-th before it at most
     e^(-j min_isi / tau_2) (h(s) <= e^(-s/tau_2)), so q <= max h + e^-d / (1 - e^-d), d = min_isi / tau_2."""
+    if release == "last":
+        return cal.release_peak(tau_1_s, tau_2_s)
     if min_isi_s <= 0.0:
         return math.inf
     d = min_isi_s / tau_2_s
@@ -137,10 +140,11 @@ def max_step_x(params: Parameters, type_index: np.ndarray, min_isi_s: np.ndarray
     shapes (G,)) and :func:`release_bound`."""
     consts = type_constants(params)
     cts = cal.calcium_types(params)
+    release = cal.release_reading(params)
     x = 0.0
     for ti in np.unique(type_index):
         isi = float(np.min(min_isi_s[type_index == ti]))
-        q = release_bound(isi, cts[ti].tau_1_s, cts[ti].tau_2_s) if math.isfinite(isi) else \
+        q = release_bound(isi, cts[ti].tau_1_s, cts[ti].tau_2_s, release) if math.isfinite(isi) else \
             cal.release_peak(cts[ti].tau_1_s, cts[ti].tau_2_s)
         x = max(x, (consts[ti, 0] * q + consts[ti, 1]) * dt_s)
     return x

@@ -119,7 +119,7 @@ def check_no_fatigue(params: Parameters, solver: str) -> None:
 
 # ----------------------------------------------------------------------------- the pieces
 
-def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray, release: str = "sum") -> np.ndarray:
+def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray, release: str = "last") -> np.ndarray:
     """(K, 6): the six filter states just after each arrival (eq 5 in filter form: decay by
     exp(-lambda_j dt), then one release ``calcium.BINOMIAL``, added (``release`` "sum") or
     replacing what is left of the earlier ones ("last", docs/model.md))."""
@@ -136,7 +136,7 @@ def _filters_after_arrivals(arrivals: np.ndarray, lam: np.ndarray, release: str 
 
 
 def calcium_crossings(arrivals: np.ndarray, ct: cal.CalciumType, t_end: float,
-                      release: str = "sum") -> tuple[np.ndarray, np.ndarray]:
+                      release: str = "last") -> tuple[np.ndarray, np.ndarray]:
     """Instants in (0, t_end) where the calcium of a unit with spike ``arrivals`` (s, sorted,
     tau_D included) crosses U_c (eq 5-6), and alpha (0/1) just after each. Shapes (n,), (n,).
 
@@ -185,7 +185,7 @@ def calcium_crossings(arrivals: np.ndarray, ct: cal.CalciumType, t_end: float,
     return tc, al
 
 
-def _marks(groups, params: Parameters, out_t: np.ndarray, smooth: bool, release: str = "sum"):
+def _marks(groups, params: Parameters, out_t: np.ndarray, smooth: bool, release: str = "last"):
     """Sorted (time, kind, group, value) of the run: kind 0 a spike arrival (the group's filters
     jump), 1 alpha of the group set to value, 2 the output sample ``group`` (an index)."""
     tau_D = params["calcium"]["tau_D_s"]

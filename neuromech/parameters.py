@@ -33,9 +33,10 @@ INF = math.inf
 INNERVATION_PROFILES = ("exponential", "caillet")
 #: Values of ``mechanics.pi_c`` (eq 23's Pi_c,i, see :mod:`neuromech.mechanics`; docs/paper-fidelity.md).
 PI_C_READINGS = ("u_over_Uc", "normalised_saturating")
-#: Readings of eq 5's release sum over the spikes (docs/paper-fidelity.md): every earlier release
-#: adds ("sum", the default) or a new spike's release replaces what is left of the previous one ("last").
-RELEASE_READINGS = ("sum", "last")
+#: Readings of eq 5 over several spikes (docs/model.md, docs/paper-fidelity.md): a new spike's release
+#: replaces what is left of the previous one ("last", the default: eq 5 as printed, one release at a
+#: time) or every earlier release adds ("sum", the convolution of the paper's section 2.2.1).
+RELEASE_READINGS = ("last", "sum")
 #: Values of ``reconstruction.hysteresis`` (:mod:`neuromech.reconstruction`; docs/real-data.md):
 #: ``none`` (default) the fitted derecruitment line only, ``delta_f`` persistent-inward-current
 #: hysteresis of width delta F (paired-motor-unit estimate from the decomposed trains: derecruited
@@ -145,7 +146,7 @@ def _schema() -> dict[str, Field]:
         "mechanics.b": _pos("force-length scale (eq 25)", hi=1e3),
         "mechanics.omega_threshold_N": _nonneg("force threshold of the window omega (eq 26)", hi=1e3),
         "mechanics.pi_c": Field(str, choices=PI_C_READINGS, doc="reading of eq 23's Pi_c,i (default u_over_Uc)"),
-        "calcium.release": Field(str, choices=RELEASE_READINGS, doc="reading of eq 5's release sum (default sum)"),
+        "calcium.release": Field(str, choices=RELEASE_READINGS, doc="reading of eq 5: a release replaces the previous one (last, default) or adds to it (sum)"),
         # eq 1 increases along the pool (the size principle) only while a <= e RR (d/dx of
         # a x (RR/a)^x at x = 1 >= 0); checked against RR in validate(); e * 99 is the widest
         "voluntary.a": _pos("slope of the threshold function (eq 1), <= e RR_percent", hi=VOLUNTARY_A_MAX),

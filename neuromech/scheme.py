@@ -186,7 +186,7 @@ def active_fraction(u0, u1, U_c):
 
 def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor",
                         activation_width: float | None = None, fatigue: bool = False,
-                        pi_c: str = "u_over_Uc") -> ca.Function:
+                        pi_c: str = "u_over_Uc", reset_split: bool = False) -> ca.Function:
     """One step of one unit or lumped group of fibre share ``w``.
 
     State: c (6 calcium filters, eq 5), u (calcium at t_n), k, F. A spike arriving inside the
@@ -202,7 +202,13 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     as (active fraction of the step) x U_c x Pi_c(u at mid-step) and needs ``PI_C_TYPE_PARAMS`` at
     the end of ``tp`` (no smoothed version: ``activation_width`` must be None). In "taylor" mode the
     fatigue step's x = (a q + b) dt must stay <= FATIGUE_X_MAX (:func:`neuromech.fatigue.max_step_x`
-    bounds it from the trains before a run).
+    bounds it from the trains before a run). ``reset_split=True`` (``calcium.release = "last"``):
+    two more last inputs, ``theta`` (the fraction of the step before a spike arrival, in [0, 1];
+    2 without one) and ``u_a`` (the calcium just before it). At an arrival u falls back to U_r (the new
+    release replaces the old, h(0) = 0), so the step's calcium is two pieces, u0 -> u_a on
+    theta dt and U_r -> u1 on the rest, each averaged as the scheme averages a whole step; a
+    single trapezoid over the jump would make the scheme first order (docs/solvers.md). With
+    theta = 2 the result is the unsplit step's, to the bit.
     """
     c = ca.SX.sym("c", 6)
     u0 = ca.SX.sym("u")
@@ -222,13 +228,23 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
     decay = ca.vertcat(*[g[f"d{j}"] for j in range(6)])
     c1 = c * decay                                        # eq 5, exact
     u1 = cal.calcium_from_filters(ca.sum1(c1), g["U_r"], g["R"])
+    if reset_split:
+        theta_in, u_a_in = ca.SX.sym("theta"), ca.SX.sym("u_a")
+        arrived = theta_in <= 1.0
+        theta = ca.if_else(arrived, theta_in, 1.0)
+        u_a = ca.if_else(arrived, u_a_in, u1)
     if pi_names:   # alpha Pi_c U_c, the alternative reading (mechanics.pi_c_normalised_saturating)
         alpha_u = active_fraction(u0, u1, g["U_c"]) * g["U_c"] * mech.pi_c_normalised_saturating(
             0.5 * (u0 + u1), g["U_r"], g["inv_R_h_peak"])
     elif activation_width is None:
         alpha_u = active_integral(u0, u1, g["U_c"])       # eq 6, step average
+        if reset_split:
+            alpha_u = theta * active_integral(u0, u_a, g["U_c"]) + (1.0 - theta) * active_integral(g["U_r"], u1, g["U_c"])
     else:
         alpha_u = active_integral_smooth(u0, u1, g["U_c"], activation_width * g["U_c"])
+    u_mean = 0.5 * (u0 + u1)                              # the step's mean calcium (trapezoid)
+    if reset_split:
+        u_mean = theta * (0.5 * (u0 + u_a)) + (1.0 - theta) * (0.5 * (g["U_r"] + u1))
     k_max_i, F_max_i = w * mpd["k_max"], w * mpd["F_max"]  # section 2.3: shares of the maxima
     if fatigue:
         f0 = ca.SX.sym("f")
@@ -237,10 +253,10 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
         # same for every unit of a type, so the compiled loop hoists them (no division per unit and
         # step). x_f = (a q + b) dt is not checked here: simulate bounds it beforehand
         # (fatigue.max_step_x, FATIGUE_X_MAX)
-        f1, _ = fat.step(f0, 0.5 * (u0 + u1) - g["U_r"], g["fat_a"] * dt / g["R"], g["fat_b"] * dt, 1.0, phi1)
+        f1, _ = fat.step(f0, u_mean - g["U_r"], g["fat_a"] * dt / g["R"], g["fat_b"] * dt, 1.0, phi1)
         w_cap = w * fat.step_capacity(f0, f1)
         k_max_i, F_max_i = w_cap * mpd["k_max"], w_cap * mpd["F_max"]
-    r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(0.5 * (u0 + u1), alpha_u, F, m["fl"], m["eps_dot"],
+    r_u, r_v, s_k, s_F, cc = mech.unit_linear_form(u_mean, alpha_u, F, m["fl"], m["eps_dot"],
                                                    m["abs_eps_dot"], k_max_i, F_max_i, mp, sw)
     k1, F1, x = unit_exact_step(k, F, r_u + r_v, s_k, s_F, cc, dt, exp_mode)
     active1 = u1 >= g["U_c"]
@@ -250,6 +266,8 @@ def group_step_function(sw: mech.Switches = mech.EXACT, exp_mode: str = "taylor"
         ["c1", "u1", "k1", "F1", "active_share", "relaxed_share", "x"]
     if fatigue:
         ins, outs, in_names, out_names = ins + [f0], outs + [f1], in_names + ["f"], out_names + ["f1"]
+    if reset_split:
+        ins, in_names = ins + [theta_in, u_a_in], in_names + ["theta", "u_a"]
     return ca.Function("group_step", ins, ca.cse(outs), in_names, out_names)
 
 

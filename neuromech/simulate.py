@@ -94,9 +94,7 @@ def _type_table(params: Parameters, dt: float) -> np.ndarray:
     return table
 
 
-def release_reading(params: Parameters) -> str:
-    """``calcium.release`` (optional; default "sum", docs/paper-fidelity.md): eq 5's release sum."""
-    return params["calcium"].get("release", "sum")
+release_reading = cal.release_reading   # re-exported: ocp/ and estimation/ import it from here
 
 
 def pi_c_reading(params: Parameters) -> str:

@@ -259,7 +259,10 @@ class Surrogate:
         else:                        # the pulse's release adds to it (eq 5, "sum")
             c_on = [c[6 * g:6 * g + 6] + pulse * B for g in range(G)]
         c_off = [c[6 * g:6 * g + 6] for g in range(G)]              # OFF: without the current release
-        # calcium at the start: the residual's, as the forward kernel's u (either reading; h(0) = 0)
+        # calcium at the start: the residual's (h(0) = 0: under "sum" the release does not change it;
+        # under "last" u = U_r exactly at the arrival, but starting the first step there was not more
+        # accurate here, 30-pulse trains: 0.3/2.9/0.7/2.1 % against 0.3/3.0/0.8/1.6 %, and a
+        # charge-minimising design no longer converged in 100 iterations)
         u_on = [cal.calcium_from_filters(ca.sum1(c_off[g]), ct.U_r, ct.R) for g, ct in enumerate(self.calcium_types)]
         u_off = list(u_on)
         mus = ca.vertcat(x[0], x[1], x[2], x[3], sum(F_on) + sum(F_off))

@@ -33,13 +33,31 @@ def test_single_spike_crosses_threshold_every_type():
 
 
 def test_summation_is_linear():
+    """calcium.release = "sum": the releases add (a convolution)."""
+    p = load_preset("fusion_M1")
+    ct = cal.calcium_types(p)[0]
+    t = np.linspace(0, 0.3, 3001)
+    u2 = cal.calcium(t, [0.05, 0.07], ct, 0.005, "sum")
+    u_a = cal.calcium(t, [0.05], ct, 0.005, "sum")
+    u_b = cal.calcium(t, [0.07], ct, 0.005, "sum")
+    assert np.allclose(u2 - ct.U_r, (u_a - ct.U_r) + (u_b - ct.U_r))
+
+
+def test_last_release_replaces_the_previous_one():
+    """The default reading ("last", eq 5 as printed): until the second arrival the calcium is the
+    first spike's, from it on the second spike's alone (u falls back to U_r at t_2 + tau_D)."""
     p = load_preset("fusion_M1")
     ct = cal.calcium_types(p)[0]
     t = np.linspace(0, 0.3, 3001)
     u2 = cal.calcium(t, [0.05, 0.07], ct, 0.005)
     u_a = cal.calcium(t, [0.05], ct, 0.005)
     u_b = cal.calcium(t, [0.07], ct, 0.005)
-    assert np.allclose(u2 - ct.U_r, (u_a - ct.U_r) + (u_b - ct.U_r))
+    before, after = t < 0.075 - 1e-9, t > 0.075 + 1e-9        # the second arrival, 0.07 + tau_D
+    assert np.array_equal(u2[before], u_a[before]) and np.array_equal(u2[after], u_b[after])
+    t_a = 0.07 + 0.005
+    assert cal.calcium(t_a, [0.05], ct, 0.005) > ct.U_c            # the first release is still high
+    assert cal.calcium(t_a, [0.05, 0.07], ct, 0.005) == ct.U_r    # ... and is replaced: h(0) = 0
+    assert np.abs(u2 - cal.calcium(t, [0.05, 0.07], ct, 0.005, "sum")).max() > 1.0
 
 
 def test_eq6_8_states_hand_values():

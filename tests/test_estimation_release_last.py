@@ -1,13 +1,11 @@
 """The estimation package under eq 5's two readings (``calcium.release``, docs/paper-fidelity.md):
-"sum" (every spike's release adds, the default) and "last" (only the newest arrival's counts).
+"sum" (every spike's release adds) and "last" (only the newest arrival's counts, the default).
 
 Truths: the exact kernel (``neuromech.stepping.Stepper``, which exposes every unit's calcium) and
 the closed form U_r + R h(t - t_last - tau_D); the regular-train mean of eq 5 in closed form.
 """
 from __future__ import annotations
 
-import hashlib
-import json
 
 import numpy as np
 import pytest
@@ -15,6 +13,7 @@ import pytest
 import neuromech as nm
 from neuromech import calcium as cal
 from neuromech import kernel
+from neuromech.parameters import Parameters
 from neuromech.spikes import SpikeTrains
 from neuromech.stepping import Stepper
 from neuromech.studies.activation import direct_active_fraction
@@ -74,8 +73,8 @@ def test_fine_calcium_last_matches_kernel_and_closed_form(base):
     for i in (0, 3):
         gap = np.abs(fine["sum"][i] - fine["last"][i]).max() / fine["last"][i].max()
         assert gap > 1e-2, (i, gap)
-    # "sum" is today's fine_calcium (the default argument)
-    assert np.array_equal(fine["sum"][1], sg.fine_calcium(trains[1], cts[1], tau_D, n_fine))
+    # the default argument is the default reading, "last"
+    assert np.array_equal(fine["last"][1], sg.fine_calcium(trains[1], cts[1], tau_D, n_fine))
 
 
 @pytest.mark.parametrize("f", [10.0, 25.0, 50.0])
@@ -102,26 +101,14 @@ def test_regular_train_mean_calcium_under_last(base, f):
             assert abs(expect_sum - expect_last) > 10 * 2e-3 * expect_last
 
 
-def _old_key(params, seed):
-    """The rate table's key before the reading existed: the default's tables on disk stay valid."""
-    v = params["voluntary"]
-    keys = {"calcium": params["calcium"], "seed": seed,
-            "voluntary": {k: v[k] for k in ("PFR_1_Hz", "isi_cv", "refractory_s")},
-            "fractions": sg._TABLE_FRACTIONS.tolist(),
-            "trace": [sg._TABLE_TRACE_S, sg._TABLE_BURN_S, sg._TABLE_UNITS],
-            "deg": [sg._G_DEGREE, sg._U_DEGREE], "fine": sg.FINE_DT_S, "v": 3}
-    return hashlib.sha256(json.dumps(keys, sort_keys=True, default=float).encode()).hexdigest()[:20]
-
-
 def test_rate_table_key_and_values_follow_the_reading(base):
-    assert "release" not in base["calcium"]
-    k_sum = sg._table_key(base, 0)
-    assert k_sum == _old_key(base, 0)
-    assert sg._table_key(base.override({"calcium.release": "sum"}), 0) == k_sum
+    p_sum = base.override({"calcium.release": "sum"})
     p_last = base.override({"calcium.release": "last"})
-    k_last = sg._table_key(p_last, 0)
+    k_sum, k_last = sg._table_key(p_sum, 0), sg._table_key(p_last, 0)
     assert k_last != k_sum
-    t_sum, t_last = sg.rate_table(base), sg.rate_table(p_last)
+    unspelt = Parameters({**p_last, "calcium": {k: v for k, v in p_last["calcium"].items() if k != "release"}})
+    assert "release" not in unspelt["calcium"] and sg._table_key(unspelt, 0) == k_last   # the default
+    t_sum, t_last = sg.rate_table(p_sum), sg.rate_table(p_last)
     assert t_last is not t_sum
     assert np.array_equal(t_sum.rates_Hz, t_last.rates_Hz)   # same trains, other calcium
     # at the highest rate the newest release alone is well below the sum of all

@@ -71,12 +71,13 @@ def test_negligible_fatigue_reproduces_the_fresh_model():
     assert max(r1[c].max() for c in FATIGUE_COLUMNS) < 1e-8
 
 
-def _reference_fatigue(train_s, ct, ft, tau_D, t_end, dt=2e-5):
-    """(F1) integrated by RK4 on a fine grid with q from eq 5 evaluated directly (calcium.calcium)."""
+def _reference_fatigue(train_s, ct, ft, tau_D, t_end, dt=2e-5, release="last"):
+    """(F1) integrated by RK4 on a fine grid with q from eq 5 evaluated directly (calcium.calcium,
+    the default reading)."""
     a = ft.fatigue_per_discharge / fat.release_integral(ct.tau_1_s, ct.tau_2_s)
     b = 1.0 / ft.recovery_time_constant_s
     t = np.arange(0.0, t_end + dt / 2, dt)
-    q_of = lambda tt: fat.release_drive(cal.calcium(np.atleast_1d(tt), train_s, ct, tau_D), ct.U_r, ct.R)  # noqa: E731
+    q_of = lambda tt: fat.release_drive(cal.calcium(np.atleast_1d(tt), train_s, ct, tau_D, release), ct.U_r, ct.R)  # noqa: E731
     q_full = q_of(t)
     q_half = q_of(t[:-1] + dt / 2)
     f = np.zeros(t.size)
@@ -272,9 +273,11 @@ def test_release_bound_bounds_the_release_of_any_train_so_spaced():
     for isi in (0.002, 0.005, 0.02):
         train = np.cumsum(isi + rng.exponential(0.2 * isi, 200))   # every gap >= isi
         t = np.linspace(0.0, train[-1] + 0.05, 200001)
-        q = fat.release_drive(cal.calcium(t, train, ct, 0.0), ct.U_r, ct.R)
-        bound = fat.release_bound(isi, ct.tau_1_s, ct.tau_2_s)
-        assert q.max() <= bound and q.max() > 0.5 * bound   # a bound, and not a loose one
+        for release in ("sum", "last"):
+            q = fat.release_drive(cal.calcium(t, train, ct, 0.0, release), ct.U_r, ct.R)
+            bound = fat.release_bound(isi, ct.tau_1_s, ct.tau_2_s, release)
+            assert q.max() <= bound and q.max() > 0.5 * bound, release   # a bound, not a loose one
+    assert fat.release_bound(0.002, ct.tau_1_s, ct.tau_2_s, "sum") > 2 * fat.release_bound(0.002, ct.tau_1_s, ct.tau_2_s)
 
 
 def test_a_run_beyond_the_cubic_range_uses_the_exact_exponential():
@@ -284,7 +287,8 @@ def test_a_run_beyond_the_cubic_range_uses_the_exact_exponential():
 
     p = _on(**{"anatomy.n_units": 4, "anatomy.type_fractions.S": 0.0, "anatomy.type_fractions.FR": 0.0,
                "anatomy.type_fractions.FI": 0.0, "anatomy.type_fractions.FF": 1.0,
-               "fatigue.FF.fatigue_per_discharge": 0.5})
+               "fatigue.FF.fatigue_per_discharge": 0.5,
+               "calcium.release": "sum"})   # summed releases: 200 Hz drives q (and x_f) high
     m = nm.Muscle.from_parameters(p)
     train = np.arange(0.0, 0.2, 0.005)
     sp = SpikeTrains.from_lists([train] * m.n_units)
@@ -295,6 +299,6 @@ def test_a_run_beyond_the_cubic_range_uses_the_exact_exponential():
     r = nm.simulate(m, sp, p, 0.3, per_unit=True)
     assert r.info["kernel"]["exp_mode"] == "exact"
     ct, ft = cal.calcium_types(p)[3], fat.fatigue_types(p)[3]
-    t_ref, f_ref = _reference_fatigue(train, ct, ft, p["calcium"]["tau_D_s"], 0.3, dt=1e-5)
+    t_ref, f_ref = _reference_fatigue(train, ct, ft, p["calcium"]["tau_D_s"], 0.3, dt=1e-5, release="sum")
     np.testing.assert_allclose(r.per_unit["fatigue"][0], np.interp(r.time_s, t_ref, f_ref), rtol=2e-3, atol=2e-3)
     assert r.per_unit["fatigue"][0, -1] > 0.9

@@ -290,14 +290,15 @@ def test_a_run_leaving_the_physical_domain_stops_with_exit_2(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text(FES)
     out, plot = tmp_path / "o.csv", tmp_path / "o.png"
-    # F_max 1e4 N (a strong human muscle) on the quadriceps' tendon: the muscle would shorten past
-    # zero length (strain -1.34); today's schema allowed it and the run reported success
+    # F_max 1.5e4 N (a strong human muscle) on the quadriceps' tendon: the muscle would shorten past
+    # zero length (strain -1.035 at 0.08 s; -1.34 with 1e4 N under calcium.release = "sum"); the
+    # schema allows it and the run used to report success
     line = refused(capsys, [out, plot], "simulate", cfg, "-o", out, "--plot", plot,
-                   "--set", "mechanics.F_max_N=1e4", field="strain")
+                   "--set", "mechanics.F_max_N=1.5e4", field="strain")
     assert " t = " in line and "length" in line
     assert not list(tmp_path.glob(".tmp-*"))
     # and the twitch model of the same config is unaffected (no strain)
-    assert run(capsys, "simulate", cfg, "-o", out, "--model", "twitch", "--set", "mechanics.F_max_N=1e4")[0] == 0
+    assert run(capsys, "simulate", cfg, "-o", out, "--model", "twitch", "--set", "mechanics.F_max_N=1.5e4")[0] == 0
 
 
 def test_unphysical_parameters_are_refused(tmp_path, capsys):
@@ -329,7 +330,7 @@ def test_api_simulate_never_returns_nonsense():
     import neuromech as nm
     from neuromech.errors import PhysicalDomainError
 
-    p = nm.load_preset("quadriceps", {"mechanics.F_max_N": 1e4})
+    p = nm.load_preset("quadriceps", {"mechanics.F_max_N": 1.5e4})
     m = nm.Muscle.from_parameters(p)
     st = nm.Stimulation.from_trains([nm.Train(onset_s=0.02, duration_s=0.3, frequency_Hz=100.0,
                                               intensity_mA=3.15)], p)

@@ -46,18 +46,19 @@ def tight(tiny):
 
 @pytest.mark.parametrize("solver", integrators.CASADI_SOLVERS)
 def test_agrees_with_kernel_on_fusion_M1_50Hz(fusion, solver):
-    """Issue 16's bar: force NRMSE <= 1e-3 (measured 5.9e-5 for each over the 2 s: the kernel's
-    own error at 0.1 ms). CVODES on the whole run, IDAS and collocation on its first second (the
-    rise and the fused plateau; the suite's time)."""
+    """Issue 16's bar: force NRMSE <= 1e-3 (measured 1.8e-4 for CVODES over the 2 s: the kernel's
+    own error at 0.1 ms under calcium.release = "last"; 5.9e-5 under "sum"). CVODES on the whole
+    run, IDAS and collocation on its first second (the rise and the fused plateau; the suite's
+    time)."""
     p, m, sp, k = fusion
     T = 2.0 if solver == "cvodes" else 1.0
     r = nm.simulate(m, sp, p, T, solver=solver)
     n = r.time_s.size
     assert r.info["solver"] == solver and r.info["n_groups"] == 4 and np.array_equal(r.time_s, k.time_s[:n])
-    assert nrmse(k.force_N[:n], r.force_N) < 2e-4
+    assert nrmse(k.force_N[:n], r.force_N) < 3e-4
     for c in ("tendon_force_N", "stiffness_N_per_m", "strain", "force_S_N", "force_FF_N"):
         assert nrmse(k[c][:n], r[c]) < 1e-3, c
-    assert r.force_N.max() > 150.0   # a fused tetanus, not a trivial comparison
+    assert r.force_N.max() > 100.0   # a fused tetanus (137.7 N), not a trivial comparison
 
 
 def test_same_result_as_the_kernel(tiny):
@@ -100,13 +101,13 @@ def test_tolerance_moves_the_result(tiny, tight):
 
 
 def test_crossings_lie_on_the_exact_calcium():
-    """calcium_crossings (filter form, bisection) against eq 5 summed directly: u = U_c at each
+    """calcium_crossings (filter form, bisection) against eq 5 summed directly ("sum"): u = U_c at each
     instant, and alpha after it is 1 exactly when u is rising there; every sign change is found."""
     p = load_preset("fusion_M1")
     ct = cal.calcium_types(p)[0]
     spikes = np.array([0.01, 0.03, 0.036, 0.1, 0.104, 0.108, 0.2, 0.3])
-    tc, al = integrators.calcium_crossings(spikes, ct, 0.5)
-    u = lambda t: cal.calcium(np.atleast_1d(t), spikes, ct, 0.0)  # noqa: E731
+    tc, al = integrators.calcium_crossings(spikes, ct, 0.5, "sum")
+    u = lambda t: cal.calcium(np.atleast_1d(t), spikes, ct, 0.0, "sum")  # noqa: E731
     assert np.abs(u(tc) - ct.U_c).max() < 1e-9
     assert np.array_equal(u(tc + 1e-7) >= ct.U_c, al == 1.0)
     grid = np.arange(0.0, 0.5, 1e-6)
@@ -142,16 +143,18 @@ def test_crossings_under_release_last():
 
 
 def test_cvodes_agrees_with_kernel_under_release_last(fusion):
-    """Both readings of eq 5 through CVODES: under "last" the kernel (whose step straddles each
-    reset) converges to CVODES as its step shrinks (measured force NRMSE 2.5e-4 at 0.1 ms,
-    6.6e-5 at 50 us), and the readings differ by far more than that."""
+    """Both readings of eq 5 through CVODES: under "last" the kernel converges to CVODES at second
+    order although u jumps back to U_r inside a step at every arrival (the step is averaged in two
+    pieces, scheme.group_step_function(reset_split=True); measured force NRMSE 1.65e-4 at 0.1 ms,
+    4.3e-5 at 50 us; one trapezoid over the jump gave 8.4e-4 and 4.3e-4), and the readings differ
+    by far more than that."""
     p, m, sp, _ = fusion
     last = p.override({"calcium.release": "last"})
     r = nm.simulate(m, sp, last, 1.0, solver="cvodes")
     k1 = nm.simulate(m, sp, last, 1.0)
     k2 = nm.simulate(m, sp, last, 1.0, dt_s=5e-5)
     summed = nm.simulate(m, sp, p.override({"calcium.release": "sum"}), 1.0)
-    assert nrmse(r.force_N, k2.force_N) < 0.5 * nrmse(r.force_N, k1.force_N) < 2.5e-4
+    assert nrmse(r.force_N, k2.force_N) < 0.35 * nrmse(r.force_N, k1.force_N) < 3e-4
     assert nrmse(summed.force_N, r.force_N) > 100 * nrmse(r.force_N, k1.force_N)
 
 

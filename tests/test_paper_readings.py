@@ -26,8 +26,8 @@ def test_markdown_table_counts():
 
 def test_pi_c_normalised_saturating_option():
     """mechanics.pi_c = "normalised_saturating" (docs/paper-fidelity.md, A3 c): slow units give
-    less force at 100 Hz than at 50 Hz (the paper's Fig 9 text), the default is unchanged, the
-    CasADi integrators refuse it, a bad value is refused."""
+    less force at 100 Hz than at 50 Hz (the paper's Fig 9 text) with summed releases, where ours
+    (u / U_c) fuses at F_max f_l; the CasADi integrators refuse it, a bad value is refused."""
     import numpy as np
     import pytest
 
@@ -38,7 +38,7 @@ def test_pi_c_normalised_saturating_option():
 
     s = np.linspace(0, 0.2, 200001)
     assert release_peak(0.004, 0.020) == pytest.approx(release_kernel(s, 0.004, 0.020).max(), rel=1e-9)
-    base = load_preset("fusion_M1")
+    base = load_preset("fusion_M1").override({"calcium.release": "sum"})   # Pi_c's effect alone
     alt = base.override({"mechanics.pi_c": "normalised_saturating"})
     m = Muscle.from_parameters(base)
     st = {(name, f): tetanus_stats(run_tetanus(m, p, f, duration_s=1.0), m, 0.5, 1.0)
@@ -57,10 +57,10 @@ def test_pi_c_normalised_saturating_option():
 
 
 def test_release_last_option():
-    """calcium.release = "last" (docs/paper-fidelity.md, A1 b): after each spike the calcium is
-    U_r + R h(t - t_last - tau_D), the earlier releases dropped; the default sums them (eq 5 as a
-    convolution); the kernel's source without the option is unchanged; a bad value is refused (the
-    CasADi integrators take both readings: tests/test_integrators.py)."""
+    """calcium.release = "last" (the default since 2026-12-20; docs/paper-fidelity.md, A1 b): after
+    each spike the calcium is U_r + R h(t - t_last - tau_D), the earlier releases dropped; "sum"
+    adds them (eq 5 as a convolution); the two kernels' sources differ in that one line; a bad value
+    is refused (the CasADi integrators take both readings: tests/test_integrators.py)."""
     import numpy as np
     import pytest
 
@@ -71,7 +71,7 @@ def test_release_last_option():
     from neuromech.spikes import SpikeTrains
     from neuromech.stepping import Stepper
 
-    base = load_preset("fusion_M1").override({"anatomy.n_units": 4})
+    base = load_preset("fusion_M1").override({"anatomy.n_units": 4, "calcium.release": "sum"})
     last = base.override({"calcium.release": "last"})
     m = Muscle.from_parameters(base)
     spikes = [0.010, 0.016, 0.030]
@@ -92,7 +92,7 @@ def test_release_last_option():
             expect = ct.U_r + ct.R * sum(release_kernel(np.array([t - s - tau_D]), ct.tau_1_s, ct.tau_2_s)[0]
                                          for s in used)
             assert u == pytest.approx(expect, rel=1e-9, abs=1e-12), (reading, t)
-    src = kernel.generate_source(kernel.KernelShape(64, 256, 1000, 10, "taylor"), "nm_chunk")
+    src = kernel.generate_source(kernel.KernelShape(64, 256, 1000, 10, "taylor", release="sum"), "nm_chunk")
     assert "X[j * N_CAP + gg] += ev" in src
     assert "X[j * N_CAP + gg] = ev" in kernel.generate_source(
         kernel.KernelShape(64, 256, 1000, 10, "taylor", release="last"), "nm_chunk")

@@ -40,7 +40,11 @@ class Truth:
     """A simulated full pool and a "decomposed" subset of it, in a shuffled file order."""
 
     def __init__(self, isi_cv: float, seed: int = 0):
-        self.params = nm.load_preset("tibialis_caillet", {"anatomy.n_units": N_POOL, "voluntary.isi_cv": isi_cv})
+        # eq 1's slope of the truth: 12.9 spreads the 100 units' thresholds over the 30 % ramp (the
+        # preset's 0.394, the literature TA fit under calcium.release = "last", recruits half of
+        # them below 3 % MVC, within 0.3 s: a harder, less informative truth for these checks)
+        self.params = nm.load_preset("tibialis_caillet", {"anatomy.n_units": N_POOL, "voluntary.isi_cv": isi_cv,
+                                                          "voluntary.a": 12.9})
         self.muscle = nm.Muscle.from_parameters(self.params)
         drive = nm.Drive.ramp_plateau_ramp(30.0, ramp_up_s=3.0, plateau_s=3.0, ramp_down_s=3.0, onset_s=0.5,
                                            rest_after_s=0.5)
@@ -99,7 +103,8 @@ def small_cfg(path, n_units=N_POOL, extra=""):
 
 
 def param_file(path, n_units=N_POOL, F_max_N=300.0):
-    """tibialis_caillet as a parameter file (``presets --show``), cut to ``n_units``; F_max off."""
+    """tibialis_caillet as a parameter file (``presets --show``), cut to ``n_units``, with the
+    truth's eq 1 slope; F_max off."""
     import contextlib
     import io
 
@@ -108,8 +113,9 @@ def param_file(path, n_units=N_POOL, F_max_N=300.0):
         assert cli.main(["presets", "--show", "tibialis_caillet"]) == 0
     text = buf.getvalue()
     assert text.count("n_units = 400\n") == 1 and text.count("F_max_N = 600.0\n") == 1
+    assert text.count("a = 0.394\n") == 1                    # eq 1's slope: the truth's (Truth)
     path.write_text(text.replace("n_units = 400\n", f"n_units = {n_units}\n")
-                    .replace("F_max_N = 600.0\n", f"F_max_N = {F_max_N!r}\n"))
+                    .replace("F_max_N = 600.0\n", f"F_max_N = {F_max_N!r}\n").replace("a = 0.394\n", "a = 12.9\n"))
     return path
 
 

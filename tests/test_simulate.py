@@ -26,15 +26,18 @@ def test_rest_stays_at_rest(small):
     r = simulate(m, SpikeTrains.silent(m.n_units), p, 0.2)
     eps0 = mech.rest_strain(0.100, 0.0918)
     assert np.all(r.force_N == 0) and np.all(r["tendon_force_N"] == 0)
-    assert np.allclose(r["strain"], eps0) and np.all(r["relaxed_fraction"] == 1)
+    assert np.allclose(r["strain"], eps0) and np.allclose(r["relaxed_fraction"], 1.0, rtol=0, atol=1e-12)
     assert tuple(r.series) == HILL_COLUMNS
 
 
 def test_held_active_converges_to_Fmax_fl():
-    # reading 1: a unit kept active (calcium above U_c all the time) tends to F_max f_l(eps)
-    p = load_preset("fusion_M1")
+    # reading 1 (eq 23): a unit kept active (calcium above U_c all the time) tends to F_max f_l(eps).
+    # Only summed releases hold u above U_c (calcium.release = "sum"); under the default "last" the
+    # same 500 Hz train restarts the release every 2 ms, before h has risen: no force at all.
+    p = load_preset("fusion_M1").override({"calcium.release": "sum"})
     m = Muscle.from_table([1.0], ["S"], 300.0, 1e5)
     sp = SpikeTrains.from_lists([np.arange(0.0, 3.0, 0.002)])      # 500 Hz: u >> U_c throughout
+    assert simulate(m, sp, load_preset("fusion_M1"), 0.5).force_N.max() == 0.0
     r = simulate(m, sp, p, 3.0)
     fl = np.exp(-r["strain"][-1] ** 2 / 0.54)
     assert r.force_N[-1] == pytest.approx(300.0 * fl, rel=1e-4)
@@ -68,8 +71,13 @@ def test_lumped_equals_per_unit(small):
         assert nrmse(lumped[c], each[c]) < 1e-3
 
 
-def test_second_order_convergence(small):
+@pytest.mark.parametrize("release", ["last", "sum"])
+def test_second_order_convergence(small, release):
+    """Second order under both readings of eq 5: under "last" u falls back to U_r at each arrival,
+    inside a step, and the step is averaged in two pieces (measured e1 / e2 = 4.3, "sum" 4.1; one trapezoid
+    over the jump: 1.9, first order)."""
     p, m, sp = small
+    p = p.override({"calcium.release": release})
     runs = {dt: simulate(m, sp, p, 0.8, dt_s=dt, output_dt_s=2e-3) for dt in (4e-4, 2e-4, 1e-4, 5e-5)}
     e1 = nrmse(runs[4e-4].force_N, runs[5e-5].force_N)
     e2 = nrmse(runs[2e-4].force_N, runs[5e-5].force_N)
@@ -140,6 +148,7 @@ def test_unstable_step_is_refused_before_it_gives_a_finite_wrong_force(small, mo
     but wrong, so the step is refused up front (API, and the CLI through the config)."""
     from neuromech import scheme
     p, m, _ = small
+    p = p.override({"calcium.release": "sum"})   # accuracy at a 2.4 ms step needs a continuous u
     sp = Stimulation.from_trains([Train(0.02, 0.6, 100, intensity_mA=3.15)], p).spike_trains(m, p)
     mp = p["mechanics"]
     omega = scheme.strain_omega(mp["k_s1_N_per_m"], mp["mass_kg"], m.k_max_N_per_m)

@@ -87,7 +87,9 @@ def test_force_and_fusion_rise_with_frequency(sweeps, name):
     ripples = [sw[f]["stats"]["ripple"] for f in FREQS]
     assert is_monotonic(means), means
     assert is_monotonic(ripples, increasing=False), ripples
-    assert ripples[0] > 1.0 > 0.05 > ripples[-1]  # separate twitches at 5 Hz, fused at 100 Hz
+    # separate twitches at 5 Hz, nearly fused at 100 Hz (ripple 0.073 / 0.078 of the mean in M1 / M2:
+    # each pulse restarts the release, calcium.release = "last"; 0.017 / 0.015 with summed releases)
+    assert ripples[0] > 1.0 > 0.1 > ripples[-1]
 
 
 def test_M2_above_M1_at_50Hz(sweeps):
@@ -95,9 +97,9 @@ def test_M2_above_M1_at_50Hz(sweeps):
     assert _mean(sweeps["M2"], 50.0) > _mean(sweeps["M1"], 50.0)
 
 
-@pytest.mark.xfail(strict=True, reason="paper: M2 below M1 at 100 Hz; here both are fully fused at "
-                                       "F_max f_l(eps), equal to 1e-4 (see the fusion summary)")
 def test_M2_below_M1_at_100Hz(sweeps):
+    """Section 3.1.1: M2 below M1 at 100 Hz (holds since calcium.release = "last" is the default:
+    with summed releases both fuse at F_max f_l, equal to 1e-4; docs/paper-fidelity.md)."""
     assert _mean(sweeps["M2"], 100.0) < _mean(sweeps["M1"], 100.0) - 1.0
 
 
@@ -112,10 +114,10 @@ def test_twitch_force_keeps_rising_hill_saturates(sweeps, twitch_sweeps, name):
     assert _mean(hill, 200.0) / _mean(hill, 100.0) < 1.05
 
 
-@pytest.mark.xfail(strict=True, reason="hill saturates only above 100 Hz here: its 50 -> 100 Hz ratio is "
-                                       "1.93 (M1) / 1.66 (M2), see the twitch summary")
 @pytest.mark.parametrize("name", ["M1", "M2"])
 def test_hill_saturates_between_50_and_100Hz(sweeps, name):
+    """Section 3.1.3: the hill force saturates between 50 and 100 Hz (ratio < 1.5; with summed
+    releases and Fuglevand's spread of 100 it was 1.93 / 1.66: docs/paper-fidelity.md)."""
     assert _mean(sweeps[name], 100.0) / _mean(sweeps[name], 50.0) < 1.5
 
 

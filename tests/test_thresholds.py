@@ -77,7 +77,7 @@ def test_csv_target_must_cover_the_pool(lit, tmp_path):
 
 
 def test_fit_at_a_bound_is_flagged_and_the_file_loads(lit, tmp_path):
-    fit = est.fit_threshold_slope(lit, "GM", bounds=(1.0, 5.0))
+    fit = est.fit_threshold_slope(lit, "GM", bounds=(2.0, 5.0))   # the GM fit: a = 1.46
     assert fit.at_bound and "AT BOUND" in fit.summary()
     fit = est.fit_threshold_slope(lit, "GM")
     out = tmp_path / "gm.toml"
