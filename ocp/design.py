@@ -87,7 +87,10 @@ Result on that case: Solve_Succeeded after 55 iterations, solve 1.6 s, exact mea
 10 ms doublet), the plateau error on the exact model 0.0094 against 0.068 evenly spaced
 (tests/test_ocp.py). examples/ocp_free_timing.py (500 units, intensities and times, tracking):
 73 iterations, solve 3.7 s, tracking NRMSE 15.45 % -> 13.24 % (before: Timing_Not_Settled, 52-56
-iterations, 12-19 s, 14.27 %). Warm-start free timing from a fixed-timing design.
+iterations, 12-19 s, 14.27 %). These numbers are with eq 5's summed releases; under the default
+"last" (2026-12-20) the timing-only case holds 0.34x the even spacing's plateau error (mean force
+-16.0 % against -30.3 %) and the example ends at 16.54 % from 15.44 % (86 iterations, 4.6 s): a
+local optimum worse than its warm start. Warm-start free timing from a fixed-timing design.
 
 Every solution is re-simulated with :func:`neuromech.simulate` (the exact forward model); the
 result holds the optimiser's prediction and the exact force and their NRMSE (eq 29) against the
