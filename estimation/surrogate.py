@@ -14,10 +14,10 @@ model (they come from :mod:`neuromech.mechanics`, :mod:`neuromech.scheme`,
    :func:`neuromech.recruitment.voluntary_spike_trains`), the exact calcium (six filters, sub-step
    spike placement) gives
      * ``ubar(f)``: the mean calcium (the decay rate of eq 23, 1/s); for a regular train it is
-       ``U_r + R f sum_j BINOMIAL_j / lambda_j`` under eq 5's default reading
-       (``calcium.release = "sum"``, every spike's release adds) and
-       ``U_r + R f sum_j BINOMIAL_j (1 - exp(-lambda_j / f)) / lambda_j`` under ``"last"`` (only
-       the newest spike's release counts: the mean of h over one interval 1/f);
+       ``U_r + R f sum_j BINOMIAL_j (1 - exp(-lambda_j / f)) / lambda_j`` under eq 5's default
+       reading ``calcium.release = "last"`` (only the newest spike's release counts: the mean of h
+       over one interval 1/f) and ``U_r + R f sum_j BINOMIAL_j / lambda_j`` under ``"sum"`` (every
+       spike's release adds);
      * ``G(f)``: the mean of the unit's force over the train, in units of ``F_max,i f_l``, from the
        exact linear eq 23 driven by the spiking calcium (isometric, no strain change).
    Both are fitted by low-degree polynomials in f (``G(0) = 0``, ``ubar(0) = U_r``), so they are
