@@ -217,8 +217,7 @@ class ContractionModel:
         const = fat.type_constants(params)                     # (4, 2): a, b per type
         self._calcium_types = cal.calcium_types(params)
         self.release = release_reading(params)
-        I_T = np.array([fat.release_integral(ct.tau_1_s, ct.tau_2_s) for ct in self._calcium_types])
-        self._a, self._b, self._I = const[type_g, 0], const[type_g, 1], I_T[type_g]
+        self._a, self._b = const[type_g, 0], const[type_g, 1]
         self._share_T = np.array([muscle.share[muscle.type_index == k].sum() for k in range(len(TYPES))])
         t = tables
         self._G = ca.interpolant("G_T", "bspline", [t.frequency_grid_Hz], t.G_N.T.ravel(order="C"))
@@ -283,8 +282,6 @@ class ContractionModel:
     def _per_discharge(self, fr, onehot):
         """Each group's release integral per discharge at frequency ``fr`` (s, (n, 1)): I_T under
         "sum", a function of ``fr`` under "last" (:func:`neuromech.fatigue.release_per_discharge`)."""
-        if self.release == "sum":
-            return ca.DM(self._I)
         per_type = ca.vertcat(*[fat.release_per_discharge(ct.tau_1_s, ct.tau_2_s, fr, self.release)
                                 for ct in self._calcium_types])
         return ca.mtimes(ca.DM(onehot), per_type)
