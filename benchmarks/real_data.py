@@ -53,7 +53,9 @@ from estimation.subject import calibrate_subject
 
 DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "decomposed-hdsemg"
 NOMINAL_MVC_N = 600.0
-CAILLET_2022 = {"TA_35_D": (14.2, 0.869, -0.42), "TA_35_H": (14.9, 0.856, -0.32), "GM_30": (16.7, 0.784, -0.59)}
+#: Caillet et al. 2022's leave-one-out, means over units (nRMSE %, r^2, onset error s; the data README)
+CAILLET_2022 = {"TA_35_D": (14.2, 0.869, -0.42), "TA_35_H": (14.9, 0.856, -0.32), "GM_30": (16.7, 0.784, -0.59),
+                "TA_50": (13.8, 0.863, -0.46)}
 
 
 def force_N(name: str, plateau_percent: float = 35.0):
@@ -89,12 +91,86 @@ def overrides(sets) -> dict:
     return dict(parse_assignment(x) for x in sets or ())
 
 
+def common_scale(rec) -> float:
+    """N per amplifier unit, one factor for every tibialis record: TA_35's 95th percentile above its
+    baseline (median of the first 0.5 s) is its nominal plateau (35 % of the 600 N nominal MVC)."""
+    r = rec["TA_35_D"]
+    f = r.force - np.median(r.force[r.time_s < 0.5])
+    return 0.35 * NOMINAL_MVC_N / float(np.percentile(f, 95))
+
+
+def scaled_force(r, scale: float):
+    """(time_s, force_N) of a record under the common scale (its own baseline removed)."""
+    return r.time_s, (r.force - np.median(r.force[r.time_s < 0.5])) * scale
+
+
+def predicted(params, trains, t_ref, f_ref, duration, recruitment_force=False) -> dict:
+    """NRMSE and plateau error of a prediction, with its placement (spikes only, or with the
+    recorded force read at the units' first and last discharges)."""
+    t0 = time.perf_counter()
+    res, pool = predict_force(trains, params, duration, output_dt_s=0.01,
+                              recruitment_force=(t_ref, f_ref) if recruitment_force else None)
+    ref = np.interp(res.time_s, t_ref, f_ref)
+    on = ref >= 0.9 * np.percentile(ref, 95)
+    pl = pool.placement
+    return {"nrmse": float(np.sqrt(np.mean((res.force_N - ref) ** 2)) / np.ptp(ref)),
+            "plateau_error_percent": float(100 * (res.force_N[on].mean() / ref[on].mean() - 1)),
+            "placement": pl.info(), "wall_s": time.perf_counter() - t0, "time_s": res.time_s, "force_N": res.force_N}
+
+
+def _row(label: str, d: dict) -> str:
+    pl = d["placement"]
+    lo, hi = pl["lowest_unit_excitation_ci95_percent"]
+    return (f"{label}: NRMSE {100 * d['nrmse']:.2f} % (plateau {d['plateau_error_percent']:+.1f} %), placement "
+            f"{pl['method']}, lowest unit at {pl['lowest_unit_excitation_percent']:.1f} % ({lo:.1f} .. {hi:.1f}), "
+            f"{d['wall_s']:.1f} s" + ("".join(f" [{w}]" for w in pl["warnings"])))
+
+
+def transfer(base, rec, tr, scale) -> tuple[dict, dict]:
+    """Across levels and decompositions: calibrated on TA_35_D and on TA_35_H (all units, one
+    common force scale), predicted TA_50 from its trains, and TA_35 from the other decomposition's
+    units first discharging above 50 % of the plateau force (the small units missed); each spikes
+    only, with --recruitment-force, and with the anchor placement of before (calibrated under it)."""
+    T = rec["TA_35_D"].duration_s
+    fr = {n: scaled_force(rec[n], scale) for n in ("TA_35_D", "TA_35_H", "TA_50")}
+
+    def above_half(n):
+        t, f = fr[n]
+        p95 = np.percentile(f, 95)
+        return [x for x in tr[n] if x.size and np.interp(x[0], t, f) > 0.5 * p95]
+
+    targets = {"TA_50": (tr["TA_50"], "TA_50"), "TA_35_H": (tr["TA_35_H"], "TA_35_H"),
+               "TA_35_D": (tr["TA_35_D"], "TA_35_D"), "TA_35_H >50 %": (above_half("TA_35_H"), "TA_35_H"),
+               "TA_35_D >50 %": (above_half("TA_35_D"), "TA_35_D")}
+    pairs = {"TA_35_D": ("TA_50", "TA_35_H", "TA_35_H >50 %"), "TA_35_H": ("TA_50", "TA_35_D", "TA_35_D >50 %")}
+    out, curves = {}, {}
+    for mode, b in (("new", base), ("anchor", base.override({"reconstruction.placement": "anchor"}))):
+        for c in ("TA_35_D", "TA_35_H"):
+            t0 = time.perf_counter()
+            cal = calibrate_subject(tr[c], *fr[c], b, T)
+            print(f"calibrated on {c} ({mode}): {cal.summary()}  [{time.perf_counter() - t0:.1f} s]", flush=True)
+            for name in pairs[c]:
+                units, force_of = targets[name]
+                dur = rec[force_of].duration_s
+                for rf in ((False, True) if mode == "new" else (False,)):
+                    key = f"{c} -> {name}" + ("" if mode == "new" and not rf else
+                                              " (recruitment force)" if rf else " (anchor, before)")
+                    d = predicted(cal.params, units, *fr[force_of], dur, recruitment_force=rf)
+                    curves[key] = (d.pop("time_s"), d.pop("force_N"))
+                    d["n_units"] = len(units)
+                    out[key] = d
+                    print("  " + _row(f"{key} ({len(units)} units)", d), flush=True)
+    return out, {"curves": curves, "TA_50": fr["TA_50"], "ref_35": fr["TA_35_D"]}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the numbers as JSON here")
     ap.add_argument("--figures", help="write the docs' figures to this folder")
     ap.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                     help="parameter override of tibialis_caillet, applied before calibration (repeatable)")
+    ap.add_argument("--skip", action="append", default=[], choices=("transfer", "splits", "loo"),
+                    help="leave a part out (repeatable)")
     args = ap.parse_args(argv)
     over = overrides(args.set)
     base = nm.load_preset("tibialis_caillet").override(over)   # an unknown key or value fails here
@@ -103,59 +179,53 @@ def main(argv=None) -> int:
         return 2
     out: dict = {"machine": f"{platform.machine()} {platform.processor() or ''}, {__import__('os').cpu_count()} cores",
                  "date": time.strftime("%Y-%m-%d"), "load_average": __import__("os").getloadavg()[0], "overrides": over}
-    rec = {n: load_decomposed_mat(DATA / f"{n}.mat") for n in ("TA_35_D", "TA_35_H", "GM_30")}
+    rec = {n: load_decomposed_mat(DATA / f"{n}.mat") for n in ("TA_35_D", "TA_35_H", "TA_50", "GM_30")}
     tr = {n: recording_trains(r) for n, r in rec.items()}
-    fr = {n: force_N(n) for n in ("TA_35_D", "TA_35_H")}
-    T = rec["TA_35_D"].duration_s
+    scale = common_scale(rec)
+    out["force_scale_N_per_unit"] = scale
+    figs = None
+    if "transfer" not in args.skip:
+        out["transfer"], figs = transfer(base, rec, tr, scale)
+    if "splits" not in args.skip:
+        out.update(splits(base, rec, tr, scale))
+    if "loo" not in args.skip:
+        out["leave_one_out"], loo_fig = leave_one_outs(base, rec, tr)
+    if args.out:
+        atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
+    if args.figures and figs is not None:
+        _figures(Path(args.figures), figs, out["transfer"], loo_fig if "loo" not in args.skip else None)
+    return 0
 
-    cal = {}
-    for n in ("TA_35_D", "TA_35_H"):
-        t0 = time.perf_counter()
-        c = calibrate_subject(tr[n], *fr[n], base, T)
-        cal[n] = c
-        print(f"calibrated on {n}: {c.summary()}  [{time.perf_counter() - t0:.1f} s]", flush=True)
-    if reconstruction_settings(base)["hysteresis"] != "none":
-        from neuromech.reconstruction import estimate_delta_f
-        out["delta_f_Hz"] = {}
-        for n in ("TA_35_D", "TA_35_H"):
-            dF = estimate_delta_f([x for x in tr[n] if x.size >= 3], T)
-            out["delta_f_Hz"][n] = {"value": dF.value_Hz, "source": dF.source, "n_pairs": dF.n_pairs}
-            print(f"delta F of {n}: {dF.value_Hz:.2f} Hz ({dF.source}, {dF.n_pairs} valid pairs)", flush=True)
-    force, by_phase = {}, {}
-    for a, b in (("TA_35_D", "TA_35_H"), ("TA_35_H", "TA_35_D")):
-        e, t, f = score(cal[a].params, tr[b], *fr[b], T)
-        force[f"{a} -> {b}"] = e
-        by_phase[f"{a} -> {b}"] = ph = phase_errors(t, f, np.interp(t, *fr[b]))
-        print(f"force: calibrated on {a}, predicted from {b}'s {len(tr[b])} units: NRMSE {100 * e:.2f} % ("
-              + ", ".join(f"{k} RMSE {v['rmse_percent_of_range']:.1f}, mean {v['mean_error_percent_of_range']:+.1f}"
-                          for k, v in ph.items()) + " % of range)", flush=True)
-        if a == "TA_35_D":
-            pred_fig = (t, f)
-    # half against half (recruitment order, odd / even)
+
+def splits(base, rec, tr, scale) -> dict:
+    """Within TA_35_D: half of its units against the other half (recruitment order, odd / even ranks),
+    both ways, and 0-17 s (ramp up, half the plateau) against the 17-34 s it never saw."""
+    T = rec["TA_35_D"].duration_s
+    tf, ff = scaled_force(rec["TA_35_D"], scale)
+    force = {}
     order = np.argsort([x[0] for x in tr["TA_35_D"]])
     halves = [[tr["TA_35_D"][i] for i in order[0::2]], [tr["TA_35_D"][i] for i in order[1::2]]]
     for k in (0, 1):
-        c = calibrate_subject(halves[k], *fr["TA_35_D"], base, T)
-        e, _, _ = score(c.params, halves[1 - k], *fr["TA_35_D"], T)
+        c = calibrate_subject(halves[k], tf, ff, base, T)
+        e, _, _ = score(c.params, halves[1 - k], tf, ff, T)
         force[f"TA_35_D half {k} -> half {1 - k}"] = e
         print(f"force: TA_35_D half {k} -> half {1 - k}: NRMSE {100 * e:.2f} % (self-fit {100 * c.nrmse:.2f} %)", flush=True)
-    # ramp up + half plateau -> the rest
     t_cut = 17.0
     early = [x[x < t_cut] for x in tr["TA_35_D"]]
-    tf, ff = fr["TA_35_D"]
     keep = tf <= t_cut
     c = calibrate_subject(early, tf[keep], ff[keep], base, t_cut)
     e, _, _ = score(c.params, tr["TA_35_D"], tf, ff, T, window=(t_cut, T))
     force["TA_35_D 0-17 s -> 17-34 s"] = e
     print(f"force: TA_35_D calibrated on 0-{t_cut:g} s, scored on {t_cut:g}-{T:.0f} s: NRMSE {100 * e:.2f} %", flush=True)
-    out["force_nrmse"] = force
-    out["force_phases"] = by_phase
-    out["calibration"] = {n: {"estimates": c.estimates, "intervals": c.intervals, "fit_nrmse": c.nrmse}
-                          for n, c in cal.items()}
+    return {"force_nrmse": force}
 
+
+def leave_one_outs(base, rec, tr) -> tuple[dict, object]:
+    """Caillet et al. 2022's leave-one-out on every record (GM_30 on its decomposed 0-36 s)."""
     loo = {}
     hyst = reconstruction_settings(base)
-    for n, t1 in (("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0)):
+    loo_fig = None
+    for n, t1 in (("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0), ("TA_50", None)):
         r = rec[n]
         d = r.duration_s if t1 is None else t1
         trains = tr[n] if t1 is None else [x[x < t1] for x in tr[n]]
@@ -165,23 +235,18 @@ def main(argv=None) -> int:
                           onset_transient=hyst["onset_transient"])
         s = L.summary()
         s["wall_s"] = time.perf_counter() - t0
-        s["caillet_2022"] = dict(zip(("nrmse_percent", "r2", "onset_error_s"), CAILLET_2022[n]))
+        s["caillet_2022_mean"] = dict(zip(("nrmse_percent", "r2", "onset_error_s"), CAILLET_2022[n]))
         loo[n] = s
-        print(f"leave-one-out {n}: median nRMSE {s['median_nrmse_percent']:.1f} % (mean {s['mean_nrmse_percent']:.1f}; "
-              f"Caillet's mean {CAILLET_2022[n][0]}), "
-              f"mean r^2 {s['mean_r2']:.3f} ({CAILLET_2022[n][1]}), median onset {s['median_onset_error_s']:+.2f} s "
-              f"({CAILLET_2022[n][2]:+.2f}), {s['wall_s']:.1f} s", flush=True)
+        print(f"leave-one-out {n}: mean nRMSE {s['mean_nrmse_percent']:.1f} % (Caillet 2022's mean {CAILLET_2022[n][0]}; "
+              f"our median {s['median_nrmse_percent']:.1f}), mean r^2 {s['mean_r2']:.3f} ({CAILLET_2022[n][1]}), "
+              f"median onset {s['median_onset_error_s']:+.2f} s (Caillet's mean {CAILLET_2022[n][2]:+.2f}), "
+              f"{s['wall_s']:.1f} s", flush=True)
         if n == "TA_35_D":
             loo_fig = L
-    out["leave_one_out"] = loo
-    if args.out:
-        atomic_write_text(args.out, json.dumps(out, indent=2) + "\n")
-    if args.figures:
-        _figures(Path(args.figures), pred_fig, fr["TA_35_H"], force["TA_35_D -> TA_35_H"], loo_fig)
-    return 0
+    return loo, loo_fig
 
 
-def _figures(folder: Path, pred, ref, e, loo) -> None:
+def _figures(folder: Path, figs, transfer: dict, loo) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -189,14 +254,32 @@ def _figures(folder: Path, pred, ref, e, loo) -> None:
     from neuromech.result import finish_figure
 
     folder.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(9, 3.8))
+    t, f = figs["TA_50"]
+    ax.plot(t, f, "k", lw=1.0, label="recorded TA_50 (common scale, N)")
+    for key, colour, what in (("TA_35_D -> TA_50 (anchor, before)", "C7", "anchor placement (before)"),
+                              ("TA_35_D -> TA_50", "C3", "spikes only (ramp-onset placement)"),
+                              ("TA_35_D -> TA_50 (recruitment force)", "C0", "with recruitment thresholds")):
+        tc, fc = figs["curves"][key]
+        ax.plot(tc, fc, colour, lw=1.0, label=f"{what}: NRMSE {100 * transfer[key]['nrmse']:.1f} %")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("force (N)")
+    ax.set_title("TA_50 predicted from its 14 units, calibrated on TA_35_D (another force level)")
+    ax.legend(frameon=False, loc="lower center", fontsize=8)
+    finish_figure(fig, folder / "real_cross_level.png")
+
     fig, ax = plt.subplots(figsize=(8, 3.5))
+    tc, fc = figs["curves"]["TA_35_D -> TA_35_H"]
+    ref = figs["ref_35"]
     ax.plot(ref[0], ref[1], "k", lw=1.0, label="recorded (nominal N)")
-    ax.plot(pred[0], pred[1], "C3", lw=1.0, label=f"predicted from TA_35_H's 21 units (NRMSE {100 * e:.1f} %)")
+    ax.plot(tc, fc, "C3", lw=1.0, label=f"predicted from TA_35_H's 21 units (NRMSE {100 * transfer['TA_35_D -> TA_35_H']['nrmse']:.1f} %)")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force (N)")
     ax.set_title("calibrated on TA_35_D, predicted blind from the other decomposition")
     ax.legend(frameon=False, loc="lower center")
     finish_figure(fig, folder / "real_predicted_force.png")
+    if loo is None:
+        return
 
     from neuromech.metrics import discharge_rate_grid, smoothed_rate
 

@@ -67,6 +67,9 @@ class SubjectCalibration:
     force_N: np.ndarray = field(repr=False)
     fitted_N: np.ndarray = field(repr=False)
     provenance: dict = field(default_factory=dict)
+    #: values measured rather than fitted (no interval): ``reconstruction.ramp_onset_s``, the
+    #: contraction's onset on the calibration force (s), which the ramp-onset placement uses
+    learned: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         lines = [f"subject calibration: {self.message} (status {self.status}), fit NRMSE "
@@ -74,6 +77,8 @@ class SubjectCalibration:
         for k in self.estimates:
             lo, hi = self.intervals[k]
             lines.append(f"  {k} = {self.estimates[k]:.6g}  (95 %: {lo:.4g} .. {hi:.4g})")
+        for k, v in self.learned.items():
+            lines.append(f"  {k} = {v:.6g}  (measured on the calibration force)")
         return "\n".join(lines)
 
     def to_toml(self, path, base: str, base_kind: str = "preset", overrides: dict | None = None) -> None:
@@ -86,8 +91,9 @@ class SubjectCalibration:
         q = _toml_value
         what = "subject calibration (neuromech calibrate-subject) on " + self.provenance.get("recording", "?")
         out = [f"description = {q(what)}", f"{base_kind} = {q(base)}", "", "[parameters]"]
-        values = {k: v for k, v in (overrides or {}).items() if k not in self.estimates}
+        values = {k: v for k, v in (overrides or {}).items() if k not in self.estimates and k not in self.learned}
         values.update(self.estimates)
+        values.update(self.learned)
         for k, v in values.items():          # dotted keys: [parameters] mechanics.F_max_N = ...
             out.append(f"{'.'.join(_key(part) for part in k.split('.'))} = {q(v)}")
         out += ["", "[calibration]", f"base_{base_kind} = {q(base)}"]
@@ -115,6 +121,16 @@ class SubjectCalibration:
         ax.legend(frameon=False)
         ax.set_title(title or "subject calibration")
         return finish_figure(fig, path)
+
+
+def _without(params: nm.Parameters, key: str) -> nm.Parameters:
+    """``params`` without the optional ``key`` (dotted)."""
+    import copy
+
+    sec, name = key.split(".")
+    data = copy.deepcopy(dict(params))
+    data.get(sec, {}).pop(name, None)
+    return nm.Parameters(data, name=params.name)
 
 
 def _key(part: str) -> str:
@@ -159,6 +175,9 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     """
     from scipy.optimize import least_squares
 
+    from neuromech.placement import MIN_RAMP_S, ramp_window, recorded_ramp_onset
+    from neuromech.reconstruction import pool_drive
+
     ft, f = check_force(force_time_s, force_N)
     from .progress import SILENT
 
@@ -170,9 +189,22 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     # the uncalibrated start: eq 2's gain, the lowest decomposed units at the pool's first threshold
     st = reconstruction_settings(params)
     x0 = np.array([params["mechanics"]["F_max_N"], st["drive_offset_Hz"], st["drive_gain_Hz_per_percent"]])
+    # the contraction's onset, measured on this force as the ramp-onset placement measures a
+    # prediction's (neuromech.placement). The fit itself places the pool by the anchor (this record's
+    # own units) with the drive's lead as it is: fitted with the lead ramping from the onset instead,
+    # TA_35_H's calibration predicted TA_50 11.0 % off instead of 9.1 % (the other five held-out
+    # predictions of docs/real-data.md moved by -3.0 .. +1.6 points, mean equal)
+    pd = pool_drive(trains, nm.Muscle.from_parameters(params), params, duration_s)
+    t1, tp = ramp_window(pd)
+    learned = {}
+    if st["placement"] != "anchor" and tp - t1 >= MIN_RAMP_S:
+        learned["reconstruction.ramp_onset_s"] = recorded_ramp_onset(pd, ft, f)
+    fit_params = params.override({"reconstruction.placement": "anchor"})
+    if "ramp_onset_s" in params.get("reconstruction", {}):    # a subject file recalibrated
+        fit_params = _without(fit_params, "reconstruction.ramp_onset_s")
 
     def run(x, dt_s=FIT_DT_S):
-        p = params.override(dict(zip(names, (float(v) for v in x))))
+        p = fit_params.override(dict(zip(names, (float(v) for v in x))))
         res, _ = predict_force(trains, p, duration_s, dt_s=dt_s, output_dt_s=grid_dt)
         n_eval[0] += 1
         progress.step(f"forward run {n_eval[0]}")
@@ -229,5 +261,5 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     ints = {k: (float(est[k] - 1.96 * sd[i]), float(est[k] + 1.96 * sd[i])) for i, k in enumerate(names)}
     fitted = ref + r
     nrmse = float(np.sqrt(np.mean(r ** 2)) / np.ptp(ref))
-    return SubjectCalibration(params.override(est), est, ints, int(sol.status), str(sol.message), nrmse,
-                              n_eval[0], time.perf_counter() - t0, t, ref, fitted)
+    return SubjectCalibration(params.override({**est, **learned}), est, ints, int(sol.status), str(sol.message), nrmse,
+                              n_eval[0], time.perf_counter() - t0, t, ref, fitted, learned=learned)

@@ -198,12 +198,39 @@ def register_calibrate_subject(subparsers) -> None:
 
 # ----------------------------------------------------------------------------- predict-force
 
+def _recruitment_force(path: str, trains):
+    """``--recruitment-force``: ``time_s,force_N`` of this contraction, checked (before any work) to
+    cover every usable unit's first and last discharge with finite values there; only those
+    instants are read (:mod:`neuromech.placement`)."""
+    from neuromech.loaders import read_force_csv
+    from neuromech.reconstruction import MIN_DISCHARGES
+
+    t, f, _ = read_force_csv(path, column="force_N")
+    inst = np.array([x[i] for x in trains if x.size >= MIN_DISCHARGES for i in (0, -1)])
+    if inst.size == 0:
+        return t, f
+    if t[0] > inst.min() or t[-1] < inst.max():
+        raise InputError("--recruitment-force", f"{path}: covers {t[0]:g}..{t[-1]:g} s, not every decomposed "
+                         f"unit's first and last discharge ({inst.min():g}..{inst.max():g} s)",
+                         "a force record spanning them")
+    j = np.clip(np.searchsorted(t, inst), 1, t.size - 1)
+    bad = ~(np.isfinite(f[j - 1]) & np.isfinite(f[j]))
+    if bad.any():
+        raise InputError("--recruitment-force", f"{path}: not finite at t = {inst[np.argmax(bad)]:g} s (a unit's "
+                         "first or last discharge)", "finite force at every first and last discharge")
+    return t, f
+
+
 def _cmd_predict_force(args) -> int:
     from neuromech.reconstruction import predict_force
 
     out = _check_out(args.output, "-o")
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
     _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
+    if args.recruitment_force:
+        from neuromech.cli import check_distinct_outputs
+
+        check_distinct_outputs({"-o": out, "--plot": plot}, {"--recruitment-force": args.recruitment_force})
     cal = _check_subject(args.muscle)
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args)
@@ -223,33 +250,48 @@ def _cmd_predict_force(args) -> int:
         raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
                          f"> {hi:g} s")
     _check_pool(params, rec)
+    rf = _recruitment_force(args.recruitment_force, trains) if args.recruitment_force else None
     _warn_short(trains, args.recording)
-    res, pool = predict_force(trains, params, duration)
+    res, pool = predict_force(trains, params, duration, recruitment_force=rf)
     from .cli import _inputs
 
-    res.to_csv(out, parameters=params, inputs=_inputs(args.recording, args.muscle, "REC.mat"),
+    inputs = _inputs(args.recording, args.muscle, "REC.mat")
+    if args.recruitment_force:
+        inputs["--recruitment-force"] = args.recruitment_force
+    pl = pool.placement
+    res.to_csv(out, parameters=params, inputs=inputs,
                extra={"calibrated_subject": cal is not None, "n_decomposed_units": int(pool.used.size),
-                      "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration})
+                      "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration,
+                      "placement": pl.info()})
     if plot:
         res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
     if cal is None:
         print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
               "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
+    for w in pl.warnings:
+        print(f"{PROG}: warning: {w}", file=sys.stderr)
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
-          f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
-          f"-> {out}{_created()}", file=sys.stderr)
+          f"reconstructed ({pl.summary()}): peak {res.force_N.max():.1f} N, wall "
+          f"{res.info.get('wall_s', float('nan')):.2f} s -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
 def register_predict_force(subparsers) -> None:
     s = subparsers.add_parser("predict-force", help="predict the force of a contraction from its decomposed units",
                               description="Reconstruct the whole pool from REC.mat's decomposed trains (never its "
-                                          "force) and simulate it: write the simulate columns (time_s, force_N, ...).")
+                                          "force) and simulate it: write the simulate columns (time_s, force_N, ...). "
+                                          "With --recruitment-force, the pool is placed so that the predicted force "
+                                          "matches that force at each decomposed unit's first and last discharge "
+                                          "(read there only).")
     _recording_args(s)
     s.add_argument("--muscle", required=True, metavar="subject.toml", help="a subject file (or any config)")
     s.add_argument("-o", "--output", required=True, metavar="force.csv")
     s.add_argument("--plot", metavar="FIG.png")
     s.add_argument("--duration", type=float, metavar="S", help="simulated time, s (default: the record's)")
+    s.add_argument("--recruitment-force", metavar="FORCE.csv",
+                   help="time_s,force_N of this contraction (the calibration's scale), read only at each "
+                        "decomposed unit's first and last discharge: its recruitment and derecruitment "
+                        "thresholds place the pool (default: spikes only)")
     s.set_defaults(func=_cmd_predict_force)
 
 

@@ -43,6 +43,8 @@ RELEASE_READINGS = ("last", "sum")
 #: delta F below the recruitment threshold, faster on the way down), ``delta_f_derecruitment`` its
 #: derecruitment part alone.
 HYSTERESIS_MODES = ("none", "delta_f", "delta_f_derecruitment")
+#: Values of ``reconstruction.placement`` (:mod:`neuromech.placement`; docs/real-data.md).
+PLACEMENTS = ("auto", "anchor", "ramp_onset")
 
 
 @dataclass(frozen=True)
@@ -191,6 +193,13 @@ def _schema() -> dict[str, Field]:
         # delta F of human motoneurons: 0-8 pps in the paired-unit literature; 20 Hz is far past it
         "reconstruction.delta_f_Hz": Field(float, 0.0, 20.0, doc="delta F (Hz) of hysteresis = "
                                            "'delta_f'; default: estimated from the decomposed trains"),
+        "reconstruction.placement": Field(str, choices=PLACEMENTS, doc="how the pool's first threshold "
+                                          "is placed on the common drive (neuromech.placement; default "
+                                          "auto: ramp_onset when ramp_onset_s is set, else anchor)"),
+        # the onset of the contraction's ramp, s from the record's start: a record is at most a day
+        "reconstruction.ramp_onset_s": Field(float, -1e3, 86400.0, doc="time (s) at which the "
+                                             "contraction's force ramp starts (calibrate-subject "
+                                             "measures it), for placement ramp_onset"),
     }
     for t in TYPES:
         s[f"anatomy.type_fractions.{t}"] = Field(float, 0.0, 1.0, doc=f"fraction of {t} units")
@@ -222,7 +231,7 @@ OPTIONAL_PARAMETERS = ("description", "anatomy.n_units", "anatomy.mean_innervati
                        "twitch.scale_by_fibres", "mechanics.pi_c", "calcium.release", "simulation.dt_s", "reconstruction.drive_offset_Hz",
                        "reconstruction.drive_gain_Hz_per_percent", "reconstruction.min_rate_Hz",
                        "reconstruction.drive_roughness_s4_per_Hz2", "reconstruction.onset_transient", "reconstruction.hysteresis", "reconstruction.delta_f_Hz",
-                       "fatigue.enabled",
+                       "reconstruction.placement", "reconstruction.ramp_onset_s", "fatigue.enabled",
                        *(f"fatigue.{t}.{k}" for t in TYPES for k in ("fatigue_per_discharge",
                                                                     "recovery_time_constant_s")))
 

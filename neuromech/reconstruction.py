@@ -58,6 +58,7 @@ Times in s, rates in Hz; arrays over units are in pool order unless stated.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -132,6 +133,8 @@ def reconstruction_settings(params: Parameters) -> dict:
     r.setdefault("onset_transient", True)
     r.setdefault("hysteresis", "none")
     r.setdefault("delta_f_Hz", None)
+    r.setdefault("placement", "auto")
+    r.setdefault("ramp_onset_s", None)
     if r["hysteresis"] not in HYSTERESIS_MODES:
         raise InputError("reconstruction.hysteresis", f"unknown value {r['hysteresis']!r}",
                          " or ".join(repr(x) for x in HYSTERESIS_MODES))
@@ -159,6 +162,8 @@ class CommonDrive:
     first_s: np.ndarray
     last_s: np.ndarray
     rates_Hz: np.ndarray = field(repr=False)
+    #: first and last grid time (s) with a unit active: the drive is read there, extrapolated outside
+    data_span_s: tuple = (math.nan, math.nan)
 
     def __call__(self, t) -> np.ndarray:
         return np.interp(t, self.time_s, self.drive_Hz)
@@ -250,6 +255,8 @@ def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = 
         box = np.ones(max(3, int(round(RESIDUAL_POOL_S / dt_s)) | 1))
         s2 = np.convolve(res2, box, "same") / np.maximum(np.convolve(n_act.astype(float), box, "same"), 1.0)
         D = smooth_drive(D, n_act / np.maximum(s2, RESIDUAL_VARIANCE_FLOOR_HZ2), float(roughness), dt_s)
+    ok = np.flatnonzero(np.isfinite(D))
+    span = (float(t[ok[0]]), float(t[ok[-1]])) if ok.size else (math.nan, math.nan)
     D = _fill(t, D)
     # thresholds in recruitment order: the drive read at a first discharge wobbles by ~1 Hz while few
     # units fire, which would place a later recruit below an earlier one; the values are kept and
@@ -257,7 +264,7 @@ def common_drive(trains: Sequence[np.ndarray], duration_s: float, dt_s: float = 
     raw = np.interp(first, t, D)
     theta = np.empty(m)
     theta[np.argsort(first, kind="stable")] = np.sort(raw)
-    return CommonDrive(t, D, c, theta, np.interp(last, t, D), first, last, R)
+    return CommonDrive(t, D, c, theta, np.interp(last, t, D), first, last, R, span)
 
 
 # ----------------------------------------------------------------------------- delta F (PIC hysteresis)
@@ -569,6 +576,8 @@ class PoolReconstruction:
     warnings: tuple = ()
     #: the :class:`DeltaF` used by a ``hysteresis`` other than "none" (else None)
     delta_f: DeltaF | None = None
+    #: the :class:`neuromech.placement.Placement` that placed it (:func:`predict_force`; else None)
+    placement: object = None
 
     @property
     def decomposed(self) -> np.ndarray:
@@ -607,11 +616,73 @@ def drive_anchor(drive: CommonDrive) -> float:
     return float(th[:ANCHOR_UNITS].mean())
 
 
-def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Parameters, duration_s: float,
-                     field_name: str = "spike trains") -> PoolReconstruction:
-    """The whole pool's trains from decomposed ones (module docstring). ``trains``: one sorted
-    array of discharge times (s) per decomposed unit, any order (a recording's file order);
-    ``duration_s``: the record's length (s)."""
+def ramp_lead(drive: CommonDrive, pool_start_Hz: float, onset_s: float) -> CommonDrive:
+    """The drive before the decomposed units' first active sample ``t_a``, as a ramp that starts at
+    the pool's first threshold ``pool_start_Hz`` at the contraction's onset ``onset_s`` (s) and
+    meets the data at ``t_a``: ``P + (D(t_a) - P) x^p``, ``x = (t - onset) / (t_a - onset)``, with
+    ``p`` matching the data's slope over their first second (C1 at ``t_a``; held in ``[1,``
+    :data:`MAX_LEAD_POWER` ``]``); nothing fires before the onset. A voluntary ramp recruits the
+    pool's smallest units from its start: without this, a decomposition whose first unit fires
+    seconds into the ramp would leave the ramp's start silent. Unchanged when the onset is not
+    before ``t_a`` or the data start below ``P``."""
+    t, D = drive.time_s, drive.drive_Hz.copy()
+    ta = float(drive.data_span_s[0])
+    if not (math.isfinite(ta) and onset_s < ta - 1e-9):
+        return drive
+    ia = int(np.searchsorted(t, ta - 1e-12))
+    Da, P = float(D[ia]), float(pool_start_Hz)
+    if not Da > P:
+        return drive
+    dt = t[1] - t[0] if t.size > 1 else GRID_DT_S
+    ib = min(ia + max(1, int(round(1.0 / dt))), t.size - 1)
+    slope = (D[ib] - Da) / max(t[ib] - t[ia], dt) if np.isfinite(D[ib]) else 0.0
+    p = float(np.clip(slope * (ta - onset_s) / (Da - P), 1.0, MAX_LEAD_POWER))
+    x = (t[:ia] - onset_s) / (t[ia] - onset_s)
+    D[:ia] = np.where(x >= 0.0, P + (Da - P) * np.clip(x, 0.0, 1.0) ** p, -np.inf)
+    return CommonDrive(t, D, drive.offset_Hz, drive.recruit_Hz, drive.derecruit_Hz, drive.first_s,
+                       drive.last_s, drive.rates_Hz, drive.data_span_s)
+
+
+#: Largest exponent of the lead ramp (:func:`ramp_lead`): the drive estimated over a force ramp
+#: rises slowly at first and faster later (the pool's force grows less than linearly with it).
+MAX_LEAD_POWER = 4.0
+
+
+@dataclass(frozen=True)
+class PoolDrive:
+    """What a pool is built from, computed once per recording: the usable trains and their indices,
+    the :class:`CommonDrive`, the :class:`RateLaw`, the :class:`DeltaF` and held drive of a
+    hysteresis (else None), the settings, and eq 1-2's ``RTE_i`` (%) and ``PFR_i`` (Hz)."""
+
+    trains: list
+    used: np.ndarray
+    drive: CommonDrive
+    law: RateLaw
+    delta_f: DeltaF | None
+    held: np.ndarray | None
+    settings: dict
+    rte: np.ndarray
+    pfr: np.ndarray
+    warnings: tuple
+
+    @property
+    def anchor_Hz(self) -> float:
+        return drive_anchor(self.drive)
+
+    @property
+    def gain_Hz_per_percent(self) -> float:
+        return float(self.settings["drive_gain_Hz_per_percent"])
+
+    @property
+    def default_pool_start_Hz(self) -> float:
+        """The pool's first threshold of the anchor placement: ``A + d0``."""
+        return self.anchor_Hz + float(self.settings["drive_offset_Hz"])
+
+
+def pool_drive(trains: Sequence[np.ndarray], muscle: Muscle, params: Parameters, duration_s: float,
+               field_name: str = "spike trains") -> PoolDrive:
+    """The common drive, rate law and eq 1-2 tables of :func:`reconstruct_pool` (module docstring,
+    items 1-2), from the decomposed trains alone."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
     used_trains, used, warn = _usable(trains, field_name)
@@ -630,14 +701,25 @@ def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Param
     v = params["voluntary"]
     rte = thresholds(n, v["a"], v["RR_percent"])
     pfr = peak_rates(rte, v["PFR_1_Hz"], v["PFRD_Hz"])
-    s = float(st["drive_gain_Hz_per_percent"])
-    anchor = drive_anchor(drive)
-    d0 = anchor + float(st["drive_offset_Hz"])
-    theta = d0 + s * rte
+    return PoolDrive(used_trains, used, drive, law, dF, held, st, rte, pfr, tuple(warn))
+
+
+def build_pool(pd: PoolDrive, pool_start_Hz: float, onset_s: float | None = None,
+               field_name: str = "spike trains") -> PoolReconstruction:
+    """The pool of :func:`reconstruct_pool` with its first threshold at ``pool_start_Hz`` (the
+    drive's Hz scale): ``theta_i = pool_start + s RTE_i`` (module docstring, items 3-4); with
+    ``onset_s``, the drive before the decomposed data is the ramp of :func:`ramp_lead`."""
+    n = pd.rte.size
+    s = pd.gain_Hz_per_percent
+    drive = pd.drive if onset_s is None else ramp_lead(pd.drive, pool_start_Hz, float(onset_s))
+    held = pd.held
+    if held is not None and drive is not pd.drive:
+        held = _held(drive, pd.delta_f.value_Hz, pd.settings["hysteresis"])
+    theta = float(pool_start_Hz) + s * pd.rte
     # decomposed units, in order of threshold, each to the nearest free pool threshold above the
     # previous one's (the order of recruitment is kept)
     free = np.ones(n, dtype=bool)
-    pos = np.empty(used.size, dtype=np.int64)
+    pos = np.empty(pd.used.size, dtype=np.int64)
     order = np.argsort(drive.recruit_Hz, kind="stable")
     for r, k in enumerate(order):
         cand = np.flatnonzero(free)
@@ -648,14 +730,29 @@ def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Param
         pos[k] = i
     out: list[np.ndarray] = [np.empty(0)] * n
     for k, i in enumerate(pos):
-        out[i] = used_trains[k]
+        out[i] = pd.trains[k]
     top = float(np.max(drive.drive_Hz))
     for i in np.flatnonzero(free):
         if theta[i] <= top:
-            out[i] = unit_train(drive, law, float(theta[i]), float(pfr[i]),
-                                None if dF is None else dF.value_Hz, held)
+            out[i] = unit_train(drive, pd.law, float(theta[i]), float(pd.pfr[i]),
+                                None if pd.delta_f is None else pd.delta_f.value_Hz, held)
     spikes = SpikeTrains.from_lists(out, n_units=n, field=field_name)
-    return PoolReconstruction(spikes, pos, used, theta, drive, law, d0 - anchor, s, anchor, tuple(warn), dF)
+    anchor = pd.anchor_Hz
+    return PoolReconstruction(spikes, pos, pd.used, theta, drive, pd.law, float(pool_start_Hz) - anchor, s,
+                              anchor, pd.warnings, pd.delta_f)
+
+
+def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Parameters, duration_s: float,
+                     field_name: str = "spike trains", pool_start_Hz: float | None = None,
+                     onset_s: float | None = None) -> PoolReconstruction:
+    """The whole pool's trains from decomposed ones (module docstring). ``trains``: one sorted
+    array of discharge times (s) per decomposed unit, any order (a recording's file order);
+    ``duration_s``: the record's length (s). ``pool_start_Hz``: the pool's first threshold on the
+    drive's scale (default: the anchor placement, ``A + d0``; :mod:`neuromech.placement` finds it
+    otherwise); ``onset_s``: the contraction's onset for the drive's lead (:func:`ramp_lead`)."""
+    pd = pool_drive(trains, muscle, params, duration_s, field_name)
+    start = pd.default_pool_start_Hz if pool_start_Hz is None else float(pool_start_Hz)
+    return build_pool(pd, start, onset_s, field_name)
 
 
 # ----------------------------------------------------------------------------- leave-one-out
@@ -781,22 +878,31 @@ def recording_trains(recording) -> list[np.ndarray]:
 
 def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: float,
                   dt_s: float | None = None, output_dt_s: float = 1e-3, per_unit: bool = False,
-                  field_name: str = "spike trains"):
-    """The force of a contraction from its decomposed trains alone: the reconstructed pool
-    (:func:`reconstruct_pool`), then the forward model (:func:`neuromech.simulate.simulate`).
-    Returns ``(Result, PoolReconstruction)``; the result's columns are those of ``simulate``."""
+                  field_name: str = "spike trains", recruitment_force: tuple | None = None):
+    """The force of a contraction from its decomposed trains: the pool placed
+    (:func:`neuromech.placement.place_pool`; spikes only, or with ``recruitment_force = (time_s,
+    force_N)`` of the same contraction, read only at each decomposed unit's first and last
+    discharge), reconstructed (:func:`build_pool`), then the forward model
+    (:func:`neuromech.simulate.simulate`). Returns ``(Result, PoolReconstruction)``; the result's
+    columns are those of ``simulate``, its ``info["placement"]`` the placement found."""
+    from .placement import place_pool
     from .simulate import check_stability, simulate
 
     dt = float(params["simulation"]["dt_s"]) if dt_s is None else float(dt_s)
     muscle = Muscle.from_parameters(params)
     check_stability(params, muscle, dt)
-    pool = reconstruct_pool(trains, muscle, params, duration_s, field_name=field_name)
+    pd = pool_drive(trains, muscle, params, duration_s, field_name=field_name)
+    placement = place_pool(pd, muscle, params, duration_s, recruitment_force)
+    pool = build_pool(pd, placement.pool_start_Hz, placement.onset_s, field_name=field_name)
+    pool = dataclasses.replace(pool, placement=placement,
+                               warnings=pool.warnings + placement.warnings)
     res = simulate(muscle, pool.spikes, params, duration_s, dt_s=dt, output_dt_s=output_dt_s,
                    per_unit=per_unit)
     res.info.update(pool="reconstructed", n_decomposed=int(pool.used.size),
-                    hysteresis=reconstruction_settings(params)["hysteresis"],
+                    hysteresis=pd.settings["hysteresis"],
                     **({} if pool.delta_f is None else {"delta_f_Hz": pool.delta_f.value_Hz,
                                                          "delta_f_source": pool.delta_f.source}),
                     drive_offset_Hz=pool.drive_offset_Hz,
-                    drive_gain_Hz_per_percent=pool.drive_gain_Hz_per_percent)
+                    drive_gain_Hz_per_percent=pool.drive_gain_Hz_per_percent,
+                    placement=placement.info())
     return res, pool

@@ -1,0 +1,370 @@
+"""Where a reconstructed pool sits on the common drive: the placement of its first threshold.
+
+:mod:`neuromech.reconstruction` reads the decomposed units' common drive ``D(t)`` (Hz) and gives
+pool unit i the threshold ``theta_i = P + s RTE_i``. The drive's zero is arbitrary (its gauge
+follows the mix of decomposed units), so ``P``, the drive at which the pool's first unit is
+recruited, has to be found for every recording. Three ways, in the order a user meets them:
+
+* ``"anchor"``: ``P = A + d0``, ``A`` the mean of the three lowest decomposed thresholds and
+  ``d0`` the subject's ``reconstruction.drive_offset_Hz``. Right when the decomposition saw the
+  pool's early recruits; when it did not (a strong contraction, fewer electrodes), ``A`` rises with
+  the lowest unit it did see and the whole pool shifts up: too few units fire.
+* ``"ramp_onset"`` (spikes only; the default of a calibrated subject): the timing of the decomposed
+  units on the ramp. A trapezoidal contraction's force rises along a straight line from its onset;
+  the later the decomposition's first unit fires after that onset, the higher it sits in the pool.
+  ``P`` is the value for which the predicted force over the observed ramp (from the first
+  decomposed discharge to the drive's plateau, :func:`ramp_window`), fitted by a straight line,
+  reaches zero at the onset ``reconstruction.ramp_onset_s`` (s from the record's start):
+  :func:`ramp_zero_time`. The onset is the protocol's (the record starts a fixed time before the
+  cue); ``calibrate-subject`` measures it on the calibration force with the same line fit, and a
+  recording cut otherwise takes its own value (``--set reconstruction.ramp_onset_s=...``). The
+  drive before the first decomposed unit is then the ramp of
+  :func:`neuromech.reconstruction.ramp_lead`, from ``P`` at the onset, so that the pool's smallest
+  units fire from the ramp's start (they are recruited first, Henneman's size principle; in the
+  tibialis anterior below ~5 % MVC, e.g. De Luca & Hostage 2010, J Neurophysiol 104:1034).
+* ``"recruitment_force"`` (Caillet et al. 2022/2023's information): the recorded force of the same
+  contraction read only at each decomposed unit's first and last discharge (its force recruitment
+  and derecruitment thresholds; linear interpolation between the two nearest samples). ``P``
+  minimises the squared difference between the predicted and the recorded force at those instants.
+
+Each is reported with a 95 % interval on ``P`` and on the excitation at which the lowest
+decomposed unit sits (``(theta_lowest - P) / s``, % of eq 1's scale), and with a warning when the
+units leave it poorly determined.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .anatomy import Muscle
+from .errors import InputError
+from .parameters import PLACEMENTS, Parameters   # PLACEMENTS: reconstruction.placement's values
+from .reconstruction import CommonDrive, PoolDrive, PoolReconstruction, build_pool
+from .simulate import simulate
+
+__all__ = ["PLACEMENTS", "Placement", "ramp_window", "ramp_zero_time", "recorded_ramp_onset",
+           "place_pool", "placement_method"]
+
+#: The drive's plateau starts where it has covered this fraction of its rise from the first
+#: decomposed discharge to its maximum (the end of the ramp window).
+PLATEAU_FRACTION = 0.9
+#: A ramp window shorter than this (s) times nothing: the anchor placement is used instead.
+MIN_RAMP_S = 1.0
+#: Search range of P below and above the lowest decomposed threshold (Hz): 30 Hz below is past
+#: every pool unit's threshold at eq 2's gain (0.27 Hz/% x 100 %).
+SEARCH_BELOW_HZ = 30.0
+SEARCH_ABOVE_HZ = 1.0
+#: Step (s) of the forward runs inside the search (the force within 1.2e-3 of the 0.1 ms step's
+#: peak) and their output grid (s).
+SEARCH_DT_S = 1e-3
+SEARCH_OUTPUT_DT_S = 0.01
+#: How well a contraction's onset is known from the protocol (s, one standard deviation): the
+#: line fits of TA_35's and TA_50's recorded ramps reach zero within 0.2 s of each other.
+ONSET_SD_S = 0.25
+#: Warnings: fewer usable decomposed units than this, or a 95 % interval on the lowest unit's
+#: excitation wider than this many % either side, leave the placement poorly determined.
+MIN_PLACEMENT_UNITS = 5
+WIDE_INTERVAL_PERCENT = 5.0
+
+
+@dataclass(frozen=True)
+class Placement:
+    """A pool's placement: ``method`` (``"anchor"``, ``"ramp_onset"``, ``"recruitment_force"``),
+    ``pool_start_Hz`` (P, the drive's Hz scale) with its 95 % ``interval_Hz``; the ``onset_s`` the
+    drive's lead ramps from (None: none); ``lowest_excitation_percent`` (the lowest decomposed
+    unit's excitation above the pool's first threshold, ``(theta_lowest - P) / s``) with its
+    interval; ``n_runs`` forward runs spent; ``warnings``."""
+
+    method: str
+    pool_start_Hz: float
+    interval_Hz: tuple
+    onset_s: float | None
+    lowest_excitation_percent: float
+    lowest_excitation_interval: tuple
+    n_runs: int = 0
+    warnings: tuple = ()
+
+    def info(self) -> dict:
+        """The placement as plain values (a sidecar's ``placement``)."""
+        return {"method": self.method, "pool_start_Hz": self.pool_start_Hz,
+                "pool_start_ci95_Hz": list(self.interval_Hz), "onset_s": self.onset_s,
+                "lowest_unit_excitation_percent": self.lowest_excitation_percent,
+                "lowest_unit_excitation_ci95_percent": list(self.lowest_excitation_interval),
+                "forward_runs": self.n_runs, "warnings": list(self.warnings)}
+
+    def summary(self) -> str:
+        lo, hi = self.lowest_excitation_interval
+        return (f"placement {self.method}: lowest decomposed unit at {self.lowest_excitation_percent:.1f} % "
+                f"excitation (95 %: {lo:.1f} .. {hi:.1f})")
+
+
+def placement_method(settings: dict, recruitment_force=None) -> str:
+    """The method ``reconstruction.placement`` resolves to (module docstring)."""
+    if recruitment_force is not None:
+        return "recruitment_force"
+    m = settings.get("placement", "auto")
+    if m == "auto":
+        return "ramp_onset" if settings.get("ramp_onset_s") is not None else "anchor"
+    if m == "ramp_onset" and settings.get("ramp_onset_s") is None:
+        raise InputError("reconstruction.ramp_onset_s", "not set, and placement = 'ramp_onset' needs it",
+                         "the contraction's onset, s from the record's start (calibrate-subject measures it)")
+    return m
+
+
+def ramp_window(pd: PoolDrive) -> tuple[float, float]:
+    """The observed ramp (s): from the first decomposed discharge to the time the drive has covered
+    :data:`PLATEAU_FRACTION` of its rise from there to its maximum."""
+    d = pd.drive
+    t1 = float(np.min(d.first_s))
+    a, b = d.data_span_s
+    inside = (d.time_s >= max(t1, a)) & (d.time_s <= b) & np.isfinite(d.drive_Hz)
+    if not inside.any():
+        return t1, t1
+    D1 = float(np.interp(t1, d.time_s, d.drive_Hz))
+    top = float(np.max(d.drive_Hz[inside]))
+    reach = inside & (d.drive_Hz >= D1 + PLATEAU_FRACTION * (top - D1))
+    return t1, float(d.time_s[np.argmax(reach)]) if reach.any() else t1
+
+
+def _correlation_samples(r: np.ndarray) -> float:
+    """Samples per independent residual: 1 + 2 x the autocorrelation summed up to its first zero."""
+    r = r - r.mean()
+    v = float(np.dot(r, r))
+    tau = 1.0
+    if v <= 0:
+        return tau
+    for lag in range(1, r.size // 2):
+        rho = float(np.dot(r[:-lag], r[lag:])) / v
+        if rho <= 0:
+            break
+        tau += 2 * rho
+    return tau
+
+
+def ramp_zero_time(time_s: np.ndarray, force: np.ndarray, t1: float, tp: float) -> tuple[float, float]:
+    """Where the straight line fitted to ``force`` over ``[t1, tp]`` reaches zero (s), and its
+    standard error (s; the residuals' correlation time inflates the variance). NaN when the line
+    does not rise."""
+    m = (time_s >= t1) & (time_s <= tp)
+    if m.sum() < 3:
+        return math.nan, math.nan
+    x, y = time_s[m], force[m]
+    xm = x.mean()
+    sxx = float(np.sum((x - xm) ** 2))
+    a = float(np.sum((x - xm) * (y - y.mean())) / sxx)
+    b = float(y.mean() - a * xm)
+    if not a > 0:
+        return math.nan, math.nan
+    t0 = -b / a
+    r = y - (a * x + b)
+    s2 = float(np.dot(r, r)) / max(r.size - 2, 1) * _correlation_samples(r)
+    # delta method on t0 = -b / a, with the line written about xm (a and the mean independent)
+    var = s2 * (1.0 / r.size + (xm - t0) ** 2 / sxx) / a ** 2
+    return float(t0), float(math.sqrt(var))
+
+
+def recorded_ramp_onset(pd: PoolDrive, force_time_s: np.ndarray, force: np.ndarray) -> float:
+    """The onset of a recorded contraction as the ramp-onset placement measures it: the zero of the
+    line fitted to the recorded force over the decomposed units' ramp window (s)."""
+    t1, tp = ramp_window(pd)
+    if tp - t1 < MIN_RAMP_S:
+        raise InputError("spike trains", f"the decomposed units' ramp lasts {tp - t1:.2f} s", f">= {MIN_RAMP_S:g} s of "
+                         "ramp to time the contraction's onset on (or reconstruction.placement = 'anchor')")
+    t0, _ = ramp_zero_time(np.asarray(force_time_s, float), np.asarray(force, float), t1, tp)
+    if not math.isfinite(t0):
+        raise InputError("force", "no rising ramp under the decomposed units' recruitment",
+                         "a contraction whose force rises while its units are recruited")
+    return t0
+
+
+def _until(pd: PoolDrive, end_s: float) -> PoolDrive:
+    """``pd`` cut at ``end_s``: a trial run needs no drive past the instants it is scored on."""
+    d = pd.drive
+    n = int(np.searchsorted(d.time_s, end_s)) + 1
+    if n >= d.time_s.size:
+        return pd
+    cut = CommonDrive(d.time_s[:n], d.drive_Hz[:n], d.offset_Hz, d.recruit_Hz, d.derecruit_Hz, d.first_s,
+                      d.last_s, d.rates_Hz[:, :n], d.data_span_s)
+    return dataclasses.replace(pd, drive=cut, held=None if pd.held is None else pd.held[:n],
+                               trains=[x[x < end_s] for x in pd.trains])
+
+
+class _Runs:
+    """Forward runs of the pool at a trial P up to ``end_s`` (counted)."""
+
+    def __init__(self, pd: PoolDrive, muscle: Muscle, params: Parameters, onset_s, end_s: float):
+        self.pd, self.muscle, self.params, self.onset, self.end = _until(pd, end_s), muscle, params, onset_s, end_s
+        self.n = 0
+
+    def force(self, P: float):
+        pool = build_pool(self.pd, P, self.onset)
+        res = simulate(self.muscle, pool.spikes, self.params, self.end, dt_s=SEARCH_DT_S,
+                       output_dt_s=SEARCH_OUTPUT_DT_S)
+        self.n += 1
+        return res.time_s, res.force_N
+
+
+def _root(g, x0: float, lo: float, hi: float, step: float = 4.0, xtol: float = 0.05):
+    """A root of the increasing ``g`` in ``[lo, hi]``, searched from ``x0``: a bracket grown from
+    ``x0`` in steps doubling from ``step``, then Brent's method. Returns ``(x, None)``, or the end
+    of the range and the value of ``g`` there when it has no sign change (``(lo, g(lo))`` if
+    ``g(lo) > 0``, ``(hi, g(hi))`` if ``g(hi) < 0``)."""
+    from scipy.optimize import brentq
+
+    x0 = float(np.clip(x0, lo, hi))
+    g0 = g(x0)
+    if g0 == 0:
+        return x0, None
+    a, ga = x0, g0
+    d = -step if g0 > 0 else step
+    while True:
+        b = float(np.clip(a + d, lo, hi))
+        gb = g(b)
+        if (gb > 0) != (ga > 0) or gb == 0:
+            break
+        if b in (lo, hi):
+            return b, gb
+        a, ga, d = b, gb, 2 * d
+    return float(brentq(g, min(a, b), max(a, b), xtol=xtol)), None
+
+
+def _excitation(pd: PoolDrive, P: float) -> float:
+    """The lowest decomposed unit's excitation above the pool's first threshold (%; 0 when it
+    takes the pool's first place)."""
+    return max(0.0, (float(np.min(pd.drive.recruit_Hz)) - P) / pd.gain_Hz_per_percent)
+
+
+def _finish(pd: PoolDrive, method: str, P: float, sd_Hz: float, onset, n_runs: int, warn: list) -> Placement:
+    half = 1.96 * sd_Hz
+    ex = _excitation(pd, P)
+    exi = (_excitation(pd, P + half), _excitation(pd, P - half))
+    if pd.used.size < MIN_PLACEMENT_UNITS:
+        warn.append(f"only {pd.used.size} decomposed units: the pool's placement is poorly determined")
+    elif not (exi[1] - exi[0]) / 2 <= WIDE_INTERVAL_PERCENT:
+        warn.append(f"the lowest decomposed unit's excitation is known to +-{(exi[1] - exi[0]) / 2:.1f} %: "
+                    "the pool's placement is poorly determined")
+    return Placement(method, float(P), (float(P - half), float(P + half)), onset, float(ex),
+                     (float(exi[0]), float(exi[1])), n_runs, tuple(warn))
+
+
+def _anchor(pd: PoolDrive, onset) -> Placement:
+    return _finish(pd, "anchor", pd.default_pool_start_Hz, 0.0, onset, 0, [])
+
+
+def _ramp_onset(pd: PoolDrive, muscle: Muscle, params: Parameters, onset: float) -> Placement:
+    t1, tp = ramp_window(pd)
+    if tp - t1 < MIN_RAMP_S:
+        p = _anchor(pd, None)
+        return dataclasses.replace(p, warnings=(f"the decomposed units' ramp lasts {tp - t1:.2f} s "
+                                                f"(< {MIN_RAMP_S:g} s): placed by the anchor instead",))
+    runs = _Runs(pd, muscle, params, onset, tp + 0.5)
+    cache: dict[float, tuple[float, float]] = {}
+
+    def g(P):                           # the predicted ramp's zero, minus the onset (s)
+        if P not in cache:
+            t, f = runs.force(P)
+            cache[P] = ramp_zero_time(t, f, t1, tp)
+        t0 = cache[P][0]
+        return (t0 if math.isfinite(t0) else tp) - onset   # no rising line: the ramp starts late
+
+    lowest = float(np.min(pd.drive.recruit_Hz))
+    lo, hi = lowest - SEARCH_BELOW_HZ, lowest + SEARCH_ABOVE_HZ
+    P, end = _root(g, pd.default_pool_start_Hz, lo, hi)
+    warn = []
+    if end is not None and end < 0:
+        # the decomposed units alone already start the ramp before the onset: they include the
+        # pool's early recruits, which is where the anchor placement is right
+        return _anchor(pd, onset)
+    if end is not None:
+        warn.append(f"the predicted ramp starts at {onset + end:.2f} s at the placement search's end, not at "
+                    f"the onset {onset:.2f} s: placed at the search's end")
+    # the interval: the line's own standard error and the onset's, through dt0/dP
+    h = 0.5
+    a, b = max(P - h, lo), min(P + h, hi)
+    slope = (g(b) - g(a)) / (b - a)
+    se = cache[P][1] if P in cache else math.nan
+    sd_t = math.sqrt((se if math.isfinite(se) else 0.0) ** 2 + ONSET_SD_S ** 2)
+    sd = sd_t / slope if slope > 0 else math.inf
+    return _finish(pd, "ramp_onset", P, sd, onset, runs.n, warn)
+
+
+def _recruitment_force(pd: PoolDrive, muscle: Muscle, params: Parameters, onset, start_Hz: float,
+                       force_time_s: np.ndarray, force: np.ndarray) -> Placement:
+    inst = np.concatenate([pd.drive.first_s, pd.drive.last_s])
+    target = np.interp(inst, force_time_s, force)
+    runs = _Runs(pd, muscle, params, onset, float(inst.max()) + 0.5)
+    cache: dict[float, np.ndarray] = {}
+
+    def resid(P):                       # predicted minus recorded force at the instants (N)
+        if P not in cache:
+            t, f = runs.force(P)
+            cache[P] = np.interp(inst, t, f) - target
+        return cache[P]
+
+    # the force rises as the pool is placed lower (P falls): the root of the mean residual in -P
+    lowest = float(np.min(pd.drive.recruit_Hz))
+    lo, hi = lowest - SEARCH_BELOW_HZ, lowest + SEARCH_ABOVE_HZ
+    x, end = _root(lambda x: float(np.mean(resid(-x))), -start_Hz, -hi, -lo)
+    P = -x
+    # at the search's upper end the decomposed units include the pool's first recruits: nothing
+    # to warn of; at its lower end even the whole pool cannot make the recorded force
+    warn = [] if end is None or P >= hi else [f"the predicted force at the units' first and last discharges "
+                                              f"is off by {end:.3g} N on average at the lowest placement searched"]
+    h = 0.5
+    a, b = max(P - h, lo), min(P + h, hi)
+    slope = -(float(np.mean(resid(b))) - float(np.mean(resid(a)))) / (b - a)
+    r = resid(P)
+    se = float(np.std(r, ddof=1)) / math.sqrt(r.size) if r.size > 1 else math.inf
+    sd = se / slope if slope > 0 else math.inf
+    return _finish(pd, "recruitment_force", P, sd, onset, runs.n, warn)
+
+
+def place_pool(pd: PoolDrive, muscle: Muscle, params: Parameters, duration_s: float,
+               recruitment_force: tuple | None = None) -> Placement:
+    """The placement of the pool built from ``pd`` (module docstring). ``recruitment_force``:
+    ``(time_s, force_N)`` of the same contraction, read only at each decomposed unit's first and
+    last discharge; it must cover them with finite values."""
+    st = pd.settings
+    method = placement_method(st, recruitment_force)
+    onset = st.get("ramp_onset_s")
+    onset = None if onset is None else float(onset)
+    if method == "anchor":
+        return _anchor(pd, onset)
+    if method == "ramp_onset":
+        return _ramp_onset(pd, muscle, params, onset)
+    ft, f = check_recruitment_force(pd, *recruitment_force)
+    start = pd.default_pool_start_Hz
+    if onset is not None and st.get("placement", "auto") != "anchor":
+        start = _ramp_onset(pd, muscle, params, onset).pool_start_Hz   # a start near the answer
+    return _recruitment_force(pd, muscle, params, onset, start, ft, f)
+
+
+def check_recruitment_force(pd: PoolDrive, time_s, force, field: str = "--recruitment-force"):
+    """The recruitment force as float arrays: it must cover every used unit's first and last
+    discharge, with finite values at the samples there (one-line InputError otherwise)."""
+    t = np.asarray(time_s, dtype=float)
+    f = np.asarray(force, dtype=float)
+    if t.ndim != 1 or t.shape != f.shape or t.size < 2:
+        raise InputError(field, f"{t.size} times for {f.size} samples", "two equal 1-D arrays, >= 2 samples")
+    if not np.all(np.diff(t) > 0):
+        raise InputError(f"{field}.time_s", "not strictly increasing", "strictly increasing times")
+    inst = np.concatenate([pd.drive.first_s, pd.drive.last_s])
+    lo, hi = float(inst.min()), float(inst.max())
+    if t[0] > lo or t[-1] < hi:
+        raise InputError(field, f"covers {t[0]:g}..{t[-1]:g} s, not every decomposed unit's first and last "
+                         f"discharge ({lo:g}..{hi:g} s)", "a force record spanning them")
+    j = np.clip(np.searchsorted(t, inst), 1, t.size - 1)
+    near = np.concatenate([f[j - 1], f[j]])
+    if not np.all(np.isfinite(near)):
+        k = int(np.flatnonzero(~np.isfinite(near))[0] % inst.size)
+        raise InputError(field, f"not finite at t = {inst[k]:g} s (a unit's first or last discharge)",
+                         "finite force at every decomposed unit's first and last discharge")
+    return t, f
+
+
+def reconstruct_placed(pd: PoolDrive, placement: Placement) -> PoolReconstruction:
+    """The pool of ``pd`` at ``placement``."""
+    return build_pool(pd, placement.pool_start_Hz, placement.onset_s)

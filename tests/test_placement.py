@@ -1,0 +1,272 @@
+"""The pool's placement on the common drive (neuromech.placement): spikes only by the ramp's timing,
+or with the recorded force at each decomposed unit's first and last discharge.
+
+The synthetic truth is the tibialis_caillet pool cut to 100 units (eq 1's slope 12.9, as
+test_reconstruction's) under a trapezoid whose FORCE ramps linearly from 1 s (as a subject tracks a
+force target; the excitation warped to give it), calibrated on 20 units spread over the recruitment
+range with the true force; the held-out decompositions keep every third unit first firing above
+half the plateau force, the case a strong contraction's decomposition brings. Tolerances: each says what the code measured when
+this file was written and is set with margin above it (real data: the issue's targets).
+"""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import neuromech as nm
+from neuromech import placement as pl
+from neuromech import reconstruction as rc
+from conftest import real_mat
+from test_reconstruction import assert_user_error, run, save_force, save_mat
+
+from estimation.subject import calibrate_subject
+
+DUR = 16.0
+ONSET_S = 1.0
+
+
+class LinearRampTruth:
+    """A simulated pool whose force ramps linearly (``level`` % excitation at the plateau, 5 s ramps,
+    4 s plateau, from ONSET_S) and 20 of its firing units "decomposed", spread over recruitment."""
+
+    def __init__(self, level: float = 30.0, seed: int = 0, ramp_s: float = 5.0):
+        self.params = nm.load_preset("tibialis_caillet", {"anatomy.n_units": 100, "voluntary.isi_cv": 0.2,
+                                                          "voluntary.a": 12.9})
+        self.muscle = nm.Muscle.from_parameters(self.params)
+        rest = DUR - ONSET_S - 2 * ramp_s - 4.0
+        lin = nm.Drive.ramp_plateau_ramp(level, ramp_up_s=ramp_s, plateau_s=4.0, ramp_down_s=ramp_s,
+                                         onset_s=ONSET_S, rest_after_s=rest)
+        first = nm.simulate(self.muscle, nm.voluntary_spike_trains(self.muscle, lin, self.params, DUR, seed=seed),
+                            self.params, DUR, dt_s=1e-3, output_dt_s=1e-3)
+        # the excitation warped so that the force ramps linearly: at each level of a straight force
+        # ramp, the excitation at which the linear-excitation run's force reached that level
+        t, f = first.time_s, first.force_N
+        up = (t >= ONSET_S) & (t <= ONSET_S + ramp_s + 1.0)
+        ts = np.linspace(ONSET_S, ONSET_S + ramp_s, 41)
+        reach = np.interp(np.percentile(f, 95) * (ts - ONSET_S) / ramp_s, np.maximum.accumulate(f[up]), t[up])
+        E = np.clip((reach - ONSET_S) / ramp_s, 0.0, 1.0) * level
+        down = ONSET_S + ramp_s + 4.0
+        self.drive = nm.Drive(np.concatenate([[0.0, ONSET_S - 1e-3], ts, down + (ts - ONSET_S) + 1e-3, [DUR]]),
+                              np.concatenate([[0.0, 0.0], E, E[::-1], [0.0]]))
+        self.spikes = nm.voluntary_spike_trains(self.muscle, self.drive, self.params, DUR, seed=seed)
+        self.counts = self.spikes.counts()
+        self.result = nm.simulate(self.muscle, self.spikes, self.params, DUR, dt_s=5e-4, output_dt_s=1e-3)
+        firing = np.flatnonzero(self.counts >= 3)
+        self.trains = [self.spikes.unit(int(i)) for i in firing[np.linspace(0, firing.size - 1, 20).round().astype(int)]]
+
+
+@pytest.fixture(scope="module")
+def truth() -> LinearRampTruth:
+    return LinearRampTruth()
+
+
+@pytest.fixture(scope="module")
+def subject(truth):
+    """Calibrated on the 20 spread units and the true force: F_max, d0 and the measured onset."""
+    return calibrate_subject(truth.trains, truth.result.time_s, truth.result.force_N, truth.params, DUR)
+
+
+def late_units(truth, fraction: float = 0.5) -> list:
+    """The truth's firing units first discharging above ``fraction`` of its plateau force (every
+    third, in recruitment order: a decomposition that misses the small units)."""
+    f = truth.result.force_N
+    p95 = np.percentile(f, 95)
+    firing = [i for i in range(truth.spikes.n_units) if truth.counts[i] >= 3
+              and np.interp(truth.spikes.unit(i)[0], truth.result.time_s, f) > fraction * p95]
+    return [truth.spikes.unit(int(i)) for i in firing[::3]]
+
+
+def nrmse(res, truth) -> float:
+    ref = np.interp(res.time_s, truth.result.time_s, truth.result.force_N)
+    return float(np.sqrt(np.mean((res.force_N - ref) ** 2)) / np.ptp(ref))
+
+
+# ----------------------------------------------------------------------------- the pieces
+
+def test_ramp_zero_time_of_a_line():
+    t = np.linspace(0.0, 10.0, 1001)
+    t0, se = pl.ramp_zero_time(t, 30.0 * (t - 1.7), 3.0, 8.0)
+    assert t0 == pytest.approx(1.7, abs=1e-9) and se < 1e-6
+    t0, se = pl.ramp_zero_time(t, 30.0 * (t - 1.7) + np.sin(7 * t), 3.0, 8.0)
+    assert abs(t0 - 1.7) < 0.05 and 0 < se < 0.5
+    assert math.isnan(pl.ramp_zero_time(t, -t, 3.0, 8.0)[0])        # a falling line has no onset
+
+
+def test_ramp_lead_starts_at_the_onset_and_meets_the_data(truth):
+    late = late_units(truth)
+    pd = rc.pool_drive(late, truth.muscle, truth.params, DUR)
+    ta = pd.drive.data_span_s[0]
+    P = float(np.min(pd.drive.recruit_Hz)) - 5.0
+    d = rc.ramp_lead(pd.drive, P, 0.5)
+    t = d.time_s
+    assert np.all(np.isneginf(d.drive_Hz[t < 0.5 - 1e-9]))           # nothing fires before the onset
+    assert d.drive_Hz[np.searchsorted(t, 0.5)] == pytest.approx(P, abs=0.1)
+    lead = d.drive_Hz[(t >= 0.5) & (t < ta)]
+    assert np.all(np.diff(lead) >= 0)                                  # a rising ramp
+    after = t >= ta
+    assert np.array_equal(d.drive_Hz[after], pd.drive.drive_Hz[after])  # the data are untouched
+
+
+def test_placement_settings_are_checked(truth):
+    with pytest.raises(nm.InputError, match="reconstruction.ramp_onset_s"):
+        rc.predict_force(truth.trains, truth.params.override({"reconstruction.placement": "ramp_onset"}), DUR)
+    with pytest.raises(nm.InputError, match="reconstruction.placement"):
+        truth.params.override({"reconstruction.placement": "lowest"})
+
+
+# ----------------------------------------------------------------------------- spikes only
+
+def test_calibration_measures_the_onset(subject):
+    # the truth's ramp starts at 1 s (measured 1.01 s: the force's line over the units' ramp)
+    on = subject.learned["reconstruction.ramp_onset_s"]
+    assert abs(on - ONSET_S) < 0.2
+    assert subject.params["reconstruction"]["ramp_onset_s"] == on
+
+
+def test_ramp_onset_placement_without_the_small_units(truth, subject):
+    """The anchor placement shifts the pool up with the lowest decomposed unit; the ramp's timing
+    does not. Measured: anchor 48 % NRMSE, ramp onset 19 % (the lowest unit at 11 % excitation;
+    with the recorded force, below, 18 %: the timing places these 6 units too low in the pool)."""
+    late = late_units(truth)
+    assert len(late) >= 5
+    anchor, _ = rc.predict_force(late, subject.params.override({"reconstruction.placement": "anchor"}), DUR,
+                                 dt_s=5e-4)
+    timed, pool = rc.predict_force(late, subject.params, DUR, dt_s=5e-4)
+    assert pool.placement.method == "ramp_onset"
+    assert nrmse(timed, truth) < 0.5 * nrmse(anchor, truth)
+    lo, hi = pool.placement.lowest_excitation_interval
+    assert lo <= pool.placement.lowest_excitation_percent <= hi
+    assert timed.info["placement"]["method"] == "ramp_onset"
+
+
+def test_ramp_onset_placement_keeps_a_full_decomposition(truth, subject):
+    """With the small units decomposed, the lowest of them sits at the pool's start, as the anchor
+    (calibration) placed it."""
+    res, pool = rc.predict_force(truth.trains, subject.params, DUR, dt_s=5e-4)
+    assert pool.placement.lowest_excitation_percent < 5.0
+    assert nrmse(res, truth) < 0.05
+
+
+# ----------------------------------------------------------------------------- with the recruitment force
+
+def test_recruitment_force_placement_without_the_small_units(truth, subject):
+    late = late_units(truth)
+    res, pool = rc.predict_force(late, subject.params, DUR, dt_s=5e-4,
+                                 recruitment_force=(truth.result.time_s, truth.result.force_N))
+    assert pool.placement.method == "recruitment_force"
+    assert nrmse(res, truth) < 0.06                         # measured 3.7 %
+    lo, hi = pool.placement.interval_Hz
+    assert lo < pool.placement.pool_start_Hz < hi
+
+
+def test_recruitment_force_is_read_only_at_first_and_last_discharges(truth, subject):
+    late = late_units(truth)
+    t, f = truth.result.time_s, truth.result.force_N
+    inst = np.concatenate([[x[0], x[-1]] for x in late])
+    far = np.min(np.abs(t[:, None] - inst[None, :]), axis=1) > 0.010
+    g = f.copy()
+    g[far] = 1e4 * np.sin(t[far])                           # anything, anywhere 10 ms from the instants
+    a, _ = rc.predict_force(late, subject.params, DUR, dt_s=1e-3, recruitment_force=(t, f))
+    b, _ = rc.predict_force(late, subject.params, DUR, dt_s=1e-3, recruitment_force=(t, g))
+    assert np.array_equal(a.force_N, b.force_N)
+    h = f.copy()
+    h[~far] *= 1.5                                          # the instants themselves do count
+    c, _ = rc.predict_force(late, subject.params, DUR, dt_s=1e-3, recruitment_force=(t, h))
+    assert not np.array_equal(a.force_N, c.force_N)
+
+
+# ----------------------------------------------------------------------------- the command line
+
+@pytest.fixture(scope="module")
+def cli_files(truth, subject, tmp_path_factory):
+    d = tmp_path_factory.mktemp("placement")
+    late = late_units(truth)
+    save_mat(d / "late.mat", late, duration_s=DUR, ref=np.zeros(int(DUR * 2048)))
+    save_mat(d / "few.mat", late[:3], duration_s=DUR, ref=np.zeros(int(DUR * 2048)))
+    save_force(d / "force.csv", truth.result.time_s, truth.result.force_N)
+    subject.provenance = {"recording": "synthetic"}
+    subject.to_toml(d / "subject.toml", "tibialis_caillet",
+                    overrides={"anatomy.n_units": 100, "voluntary.isi_cv": 0.2, "voluntary.a": 12.9})
+    return d
+
+
+def test_predict_force_cli_with_recruitment_force(cli_files, capsys):
+    d = cli_files
+    code, _, err = run(capsys, "predict-force", str(d / "late.mat"), "--muscle", str(d / "subject.toml"),
+                       "-o", str(d / "rf.csv"), "--recruitment-force", str(d / "force.csv"))
+    assert code == 0, err
+    assert "placement recruitment_force" in err
+    side = json.loads((d / "rf.json").read_text())
+    assert side["placement"]["method"] == "recruitment_force"
+    assert "--recruitment-force" in json.dumps(side["inputs"])
+    code, _, err = run(capsys, "predict-force", str(d / "late.mat"), "--muscle", str(d / "subject.toml"),
+                       "-o", str(d / "so.csv"))
+    assert code == 0, err
+    assert "placement ramp_onset" in err
+    assert json.loads((d / "so.json").read_text())["placement"]["method"] == "ramp_onset"
+
+
+def test_few_units_warn_that_the_placement_is_poorly_determined(cli_files, capsys):
+    d = cli_files
+    code, _, err = run(capsys, "predict-force", str(d / "few.mat"), "--muscle", str(d / "subject.toml"),
+                       "-o", str(d / "few.csv"))
+    assert code == 0, err
+    assert "warning: only 3 decomposed units: the pool's placement is poorly determined" in err
+
+
+@pytest.mark.parametrize("case", ["short", "nan"])
+def test_recruitment_force_must_cover_every_first_and_last_discharge(cli_files, truth, capsys, tmp_path, case):
+    d = cli_files
+    t, f = truth.result.time_s.copy(), truth.result.force_N.copy()
+    last = max(x[-1] for x in late_units(truth))
+    if case == "short":
+        keep = t < last - 0.5
+        t, f = t[keep], f[keep]
+    else:
+        f[np.searchsorted(t, last)] = np.nan
+    save_force(tmp_path / "bad.csv", t, f)
+    out = tmp_path / "o.csv"
+    msg = assert_user_error(capsys, [out], "predict-force", str(d / "late.mat"), "--muscle", str(d / "subject.toml"),
+                            "-o", str(out), "--recruitment-force", str(tmp_path / "bad.csv"))
+    assert "recruitment-force" in msg or "force" in msg
+
+
+# ----------------------------------------------------------------------------- real data: the targets
+
+def _scaled(rec, scale):
+    return rec.time_s, (rec.force - np.median(rec.force[rec.time_s < 0.5])) * scale
+
+
+@pytest.mark.data
+def test_another_level_and_a_decomposition_without_the_small_units():
+    """Calibrated on TA_35_D, one force scale for all records (TA_35's 95th percentile = 210 N):
+    TA_50 from its 14 units (measured 9.3 % spikes only, 6.9 % with the recruitment force) and
+    TA_35 from TA_35_H's 16 units above half the plateau force (7.3 %); the issue's targets."""
+    from neuromech.loaders import load_decomposed_mat
+
+    paths = {n: real_mat(f"{n}.mat") for n in ("TA_35_D", "TA_35_H", "TA_50")}
+    rec = {n: load_decomposed_mat(p) for n, p in paths.items()}
+    base = rec["TA_35_D"].force - np.median(rec["TA_35_D"].force[rec["TA_35_D"].time_s < 0.5])
+    scale = 210.0 / np.percentile(base, 95)
+    fr = {n: _scaled(r, scale) for n, r in rec.items()}
+    tr = {n: rc.recording_trains(r) for n, r in rec.items()}
+    p = nm.load_preset("tibialis_caillet")
+    cal = calibrate_subject(tr["TA_35_D"], *fr["TA_35_D"], p, rec["TA_35_D"].duration_s)
+
+    def err(trains, name, rf=False):
+        t, f = fr[name]
+        res, _ = rc.predict_force(trains, cal.params, rec[name].duration_s, output_dt_s=0.01,
+                                  recruitment_force=(t, f) if rf else None)
+        ref = np.interp(res.time_s, t, f)
+        return float(np.sqrt(np.mean((res.force_N - ref) ** 2)) / np.ptp(ref))
+
+    assert err(tr["TA_50"], "TA_50") <= 0.10
+    assert err(tr["TA_50"], "TA_50", rf=True) <= 0.08
+    t, f = fr["TA_35_H"]
+    late = [x for x in tr["TA_35_H"] if x.size and np.interp(x[0], t, f) > 0.5 * np.percentile(f, 95)]
+    assert len(late) == 16
+    assert err(late, "TA_35_H") <= 0.10
+    assert err(tr["TA_35_H"], "TA_35_H") <= 0.08
