@@ -137,7 +137,8 @@ def _schema() -> dict[str, Field]:
         # Within these ranges a combination can still leave the physical domain (e.g. F_max 1e4 N on
         # the quadriceps' 4e4 N/m tendon shortens the muscle past zero length): the run checks it
         # (neuromech.simulate: PhysicalDomainError).
-        "mechanics.F_max_N": _pos("maximal muscle force (<= 2x the strongest human muscle)", hi=2e4),
+        "mechanics.F_max_N": _pos("sum of the units' maximal forces (eq 23's F_max,i; not the maximal voluntary force, "
+                                  "which is the model's force at full excitation; <= 2x the strongest human muscle)", hi=2e4),
         "mechanics.k_max_N_per_m": _pos("maximal muscle stiffness", hi=1e7),
         "mechanics.k_s1_N_per_m": _pos("tendon stiffness", hi=1e7),
         "mechanics.lambda_kg_per_s": _nonneg("tendon viscosity", hi=1e4),

@@ -49,3 +49,26 @@ def test_real_data_overrides_and_phases():
     e = phase_errors(t, ref + 1.0, ref)
     assert all(abs(v["rmse_percent_of_range"] - 10.0) < 1e-9 and abs(v["mean_error_percent_of_range"] - 10.0) < 1e-9
                for v in e.values())
+
+
+def test_real_data_page_is_generated_from_the_committed_run():
+    """docs/real-data.md's tables are what benchmarks/real_data.json gives (regenerate with
+    ``python -m benchmarks.real_data --docs docs/real-data.md --from benchmarks/real_data.json``),
+    and the README's real-data claims hold for that run."""
+    import json
+    from pathlib import Path
+
+    from benchmarks.real_data import RESULTS, doc_block, markdown
+
+    root = Path(__file__).resolve().parents[1]
+    res = json.loads(RESULTS.read_text())
+    assert doc_block((root / "docs" / "real-data.md").read_text()) == markdown(res)
+    tr = res["transfer"]
+    for cal in ("TA_35_D", "TA_35_H"):          # README: "within 9-10 %", "within 7 %", "18 %"
+        assert tr[f"{cal} -> TA_50"]["nrmse"] <= 0.10
+        assert tr[f"{cal} -> TA_50 (recruitment force)"]["nrmse"] <= 0.07
+    assert tr["TA_35_D -> TA_50 (anchor, before)"]["nrmse"] > 0.175
+    assert all(0.04 <= tr[k]["nrmse"] <= 0.06 for k in ("TA_35_D -> TA_35_H", "TA_35_H -> TA_35_D"))
+    for n, s in res["leave_one_out"].items():   # "beats Caillet et al. 2022 on every record, mean against mean"
+        c = s["caillet_2022_mean"]
+        assert s["mean_nrmse_percent"] < c["nrmse_percent"] and s["mean_r2"] > c["r2"], n
