@@ -19,7 +19,10 @@ level; the whole pool's force from ``nm.simulate`` is the "recorded" force (N).
 
 For each scheme: ``calibrate_subject`` (F_max and d0, base = the preset) on the 35 % contraction's
 trains and true force, then ``predict_force`` of 20, 50 and 70 % from their decomposed trains
-alone. Scored per level: NRMSE (RMSE / range of the true force, whole record, 10 ms grid; at 35 %
+alone (the placement of a calibrated subject: the units' timing on the ramp, neuromech.placement),
+or with ``--recruitment-force`` from their trains and the true force at their first and last
+discharges. Results: ``benchmarks/cross_level.json`` (spikes only) and
+``benchmarks/cross_level_recruitment_force.json``. Scored per level: NRMSE (RMSE / range of the true force, whole record, 10 ms grid; at 35 %
 the self-fit) and the plateau-mean error, 100 * (mean predicted - mean true) / mean true over
 13-22 s (the drive's plateau, its first second left out for the force to settle). Also the
 drive anchor (``reconstruction.drive_anchor`` of ``common_drive`` of the decomposed trains, Hz),
@@ -91,6 +94,9 @@ def scores(t, pred, t_ref, ref) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", help="write the numbers as JSON here")
+    ap.add_argument("--recruitment-force", action="store_true",
+                    help="place each level's pool by its true force at the decomposed units' first and last "
+                         "discharges (predict-force --recruitment-force) instead of by the spikes alone")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     p = nm.load_preset("tibialis_caillet")
@@ -134,7 +140,8 @@ def main(argv=None) -> int:
               flush=True)
         rows = {}
         for L in LEVELS:
-            res, pool = predict_force(trains[L], cal.params, DURATION_S, output_dt_s=OUTPUT_DT_S)
+            res, pool = predict_force(trains[L], cal.params, DURATION_S, output_dt_s=OUTPUT_DT_S,
+                                      recruitment_force=(data[L][1], data[L][2]) if args.recruitment_force else None)
             s = scores(np.asarray(res.time_s), np.asarray(res.force_N), data[L][1], data[L][2])
             drv = common_drive(trains[L], DURATION_S, roughness=roughness)
             tg = drv.time_s

@@ -61,6 +61,9 @@ SEARCH_ABOVE_HZ = 1.0
 #: peak) and their output grid (s).
 SEARCH_DT_S = 1e-3
 SEARCH_OUTPUT_DT_S = 0.01
+#: A first decomposed discharge this long (s) before the subject's onset says the record is timed
+#: otherwise (its own voluntary ramp cannot have started later than its first discharge).
+EARLY_FIRST_S = 0.5
 #: How well a contraction's onset is known from the protocol (s, one standard deviation): the
 #: line fits of TA_35's and TA_50's recorded ramps reach zero within 0.2 s of each other.
 ONSET_SD_S = 0.25
@@ -260,6 +263,14 @@ def _ramp_onset(pd: PoolDrive, muscle: Muscle, params: Parameters, onset: float)
         p = _anchor(pd, None)
         return dataclasses.replace(p, warnings=(f"the decomposed units' ramp lasts {tp - t1:.2f} s "
                                                 f"(< {MIN_RAMP_S:g} s): placed by the anchor instead",))
+    if t1 < onset - EARLY_FIRST_S:
+        # a unit firing well before the subject's onset: this record is not timed as the
+        # calibration's (cut another way, or no ramp from rest), and its timing places nothing
+        p = _anchor(pd, None)
+        return dataclasses.replace(p, warnings=(
+            f"the first decomposed discharge ({t1:.2f} s) comes before the subject's ramp onset "
+            f"reconstruction.ramp_onset_s = {onset:.2f} s: placed by the anchor instead (set the onset of "
+            "this record in the subject file if its ramp starts elsewhere)",))
     runs = _Runs(pd, muscle, params, onset, tp + 0.5)
     cache: dict[float, tuple[float, float]] = {}
 

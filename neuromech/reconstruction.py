@@ -1,4 +1,4 @@
-"""Whole-pool reconstruction from decomposed motor units (issue 12).
+"""Whole-pool reconstruction from decomposed motor units.
 
 A decomposed HD-sEMG recording gives the discharge times of 20-80 units out of a pool of ~400. The
 muscle's force is made by all of them, so the units that were not decomposed must be given trains.
@@ -25,11 +25,13 @@ This module builds them from the decomposed trains alone (never the force):
    offset ``c(theta) = c0 + c1 theta`` and the derecruitment threshold ``theta_d(theta)``
    (hysteresis), the latter over the units seen to derecruit (:func:`rate_law`).
 3. **The pool.** Pool unit i (eq 1's ``RTE_i``, % MVC) gets the drive threshold
-   ``theta_i = A + d0 + s RTE_i``: ``A`` is the mean of the three lowest decomposed thresholds
-   (:func:`drive_anchor`: the drive's zero is arbitrary, its lowest recruits are not); ``d0`` (Hz,
-   where the pool's first unit starts relative to them) and ``s`` (Hz per % MVC, eq 2's gain) are
-   subject parameters (``[reconstruction]``: fitted by ``neuromech calibrate-subject``;
-   uncalibrated, ``d0 = 0`` and ``s`` is eq 2's gain of unit 1, ``(PFR_1 - Fr_min) / 100 %``).
+   ``theta_i = P + s RTE_i``: ``P`` is where the pool's first unit is recruited on the drive's
+   scale, found by :mod:`neuromech.placement` (the ``anchor`` placement: ``P = A + d0``, ``A`` the
+   mean of the three lowest decomposed thresholds (:func:`drive_anchor`); a calibrated subject:
+   the decomposed units' timing on the ramp; or the recorded force at their first and last
+   discharges); ``s`` (Hz per % MVC, eq 2's gain) and ``d0`` (Hz) are subject parameters
+   (``[reconstruction]``: ``d0`` fitted by ``neuromech calibrate-subject``; uncalibrated,
+   ``d0 = 0`` and ``s`` is eq 2's gain of unit 1, ``(PFR_1 - Fr_min) / 100 %``).
    Each decomposed unit takes the free pool position whose ``theta_i`` is nearest its own (in
    order of threshold, each above the previous one) and keeps its recorded train.
 4. **Trains of the others**: a unit is recruited when ``D(t) >= theta_i`` and derecruited when

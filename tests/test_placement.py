@@ -110,6 +110,14 @@ def test_ramp_lead_starts_at_the_onset_and_meets_the_data(truth):
     assert np.array_equal(d.drive_Hz[after], pd.drive.drive_Hz[after])  # the data are untouched
 
 
+def test_a_record_timed_otherwise_falls_back_to_the_anchor_with_a_warning(truth, subject):
+    shifted = [x + 0.0 for x in late_units(truth)]
+    p = subject.params.override({"reconstruction.ramp_onset_s": float(min(x[0] for x in shifted)) + 2.0})
+    res, pool = rc.predict_force(shifted, p, DUR, dt_s=1e-3)
+    assert pool.placement.method == "anchor"
+    assert any("before the subject's ramp onset" in w for w in pool.warnings)
+
+
 def test_placement_settings_are_checked(truth):
     with pytest.raises(nm.InputError, match="reconstruction.ramp_onset_s"):
         rc.predict_force(truth.trains, truth.params.override({"reconstruction.placement": "ramp_onset"}), DUR)
