@@ -54,6 +54,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from neuromech.cli import commit_outputs
 from neuromech.errors import InputError
 
 PROG = "neuromech"
@@ -216,6 +217,7 @@ def _cmd_drive(args) -> int:
         est.rates_to_csv(rates, **prov)
     if plot:
         est.plot(plot, title=Path(args.force).name)
+    commit_outputs()
     print(f"{PROG}: drive from {Path(args.force).name}: {est.time_s.size} knots, peak drive "
           f"{np.max(est.drive_percent):.1f} % of maximal, fit NRMSE {100 * est.nrmse:.2f} %, "
           f"wall {est.info['wall_s']:.1f} s -> {out}{_created()}", file=sys.stderr)
@@ -317,6 +319,7 @@ def _cmd_identify(args) -> int:
                    extra={"muscle": args.muscle})
     if plot:
         idn.plot(plot, title=Path(args.recording).name)
+    commit_outputs()
     print(idn.summary(), file=sys.stderr)
     print(f"{PROG}: identified {', '.join(idn.names)} in {idn.info['wall_s']:.1f} s -> {out}{_created()}",
           file=sys.stderr)
@@ -403,6 +406,7 @@ def _cmd_calibrate(args) -> int:
     fit.to_toml(out)
     if plot:
         fit.plot(plot)
+    commit_outputs()
     print(fit.summary(), file=sys.stderr)
     print(f"{PROG}: eq 1 a = {fit.a:.4g} -> {out}{_created()}", file=sys.stderr)
     return 0

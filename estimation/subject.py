@@ -145,6 +145,9 @@ def check_force(force_time_s, force_N, field: str = "force") -> tuple[np.ndarray
     rec = ForceRecording(force_time_s, force_N, unit="N", source=field)
     if np.ptp(rec.force) <= 0:
         raise InputError(field, "constant force", "a contraction (varying force)")
+    from neuromech.plausible import check_contraction
+
+    check_contraction(rec.time_s, rec.force, field, "N")   # positive, a plateau above noise, a newton scale
     return rec.time_s, rec.force
 
 
@@ -229,5 +232,24 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     ints = {k: (float(est[k] - 1.96 * sd[i]), float(est[k] + 1.96 * sd[i])) for i, k in enumerate(names)}
     fitted = ref + r
     nrmse = float(np.sqrt(np.mean(r ** 2)) / np.ptp(ref))
+    _check_fit(sol, names, lo, hi, ints)
     return SubjectCalibration(params.override(est), est, ints, int(sol.status), str(sol.message), nrmse,
                               n_eval[0], time.perf_counter() - t0, t, ref, fitted)
+
+
+def _check_fit(sol, names, lo, hi, intervals) -> None:
+    """A fit that ends at a bound of a fitted parameter (the data pin no value inside the range:
+    an all-negative force took F_max to its 10 N bound) or whose intervals are not finite (a
+    singular Jacobian: the parameter is not identified) is a failure: a SolverError (exit 1,
+    nothing written) naming the parameter."""
+    x = np.asarray(sol.x, dtype=float)
+    tol = 1e-6 * (np.asarray(hi) - np.asarray(lo))
+    for i, k in enumerate(names):
+        if x[i] <= lo[i] + tol[i] or x[i] >= hi[i] - tol[i]:
+            side = "lower" if x[i] <= lo[i] + tol[i] else "upper"
+            raise SolverError(f"calibrate-subject: the fit ended at the {side} bound of {k} ({x[i]:.6g}, range "
+                              f"[{lo[i]:g}, {hi[i]:g}]): the force does not determine it", status="at_bound")
+        a, b = intervals[k]
+        if not (np.isfinite(a) and np.isfinite(b)):
+            raise SolverError(f"calibrate-subject: the 95 % interval of {k} is [{a:g}, {b:g}]: the force does not "
+                              "determine it (singular Jacobian)", status="unidentified")

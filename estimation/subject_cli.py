@@ -95,6 +95,13 @@ def _check_subject(spec: str) -> dict | None:
 
 # ----------------------------------------------------------------------------- calibrate-subject
 
+def _commit() -> None:
+    """Land the command's output set (neuromech.cli.main) before its summary line."""
+    from neuromech.result import commit_outputs
+
+    commit_outputs()
+
+
 def _cmd_calibrate_subject(args) -> int:
     from neuromech.cache import file_sha256
 
@@ -114,6 +121,7 @@ def _cmd_calibrate_subject(args) -> int:
     from .subject import check_force
 
     ft, f = check_force(ft, f, args.force)
+    _check_plausible(trains, args.recording, (ft, f, args.force, "N"), params)
     duration = float(ft[-1])
     _check_pool(params, rec)
     _warn_short(trains, args.recording)
@@ -132,8 +140,25 @@ def _cmd_calibrate_subject(args) -> int:
     cal.to_toml(out, base, base_kind, overrides)
     if plot:
         cal.plot(plot, title=f"calibration on {Path(args.recording).name}")
+    _commit()
     print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}{_created()}", file=sys.stderr)
     return 0
+
+
+def _check_plausible(trains, source: str, force=None, params=None) -> None:
+    """Refuse, before any work, discharge rates above neuromech.plausible.MAX_RATE_HZ and a force
+    (``(time_s, force, field, unit)``) that cannot be a contraction's (neuromech.plausible:
+    non-positive, no plateau above noise, a scale orders of magnitude off; in N, against the
+    --muscle's F_max)."""
+    from neuromech.plausible import check_contraction, check_discharge_rates
+
+    check_discharge_rates(trains, source)
+    if force is not None:
+        t, f, field, unit = force
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(t))):
+            return   # the command's own check names the sample
+        F_max = float(params["mechanics"]["F_max_N"]) if params is not None and unit == "N" else None
+        check_contraction(t, f, field, unit, F_max_N=F_max)
 
 
 def _check_pool(params, rec) -> None:
@@ -223,6 +248,7 @@ def _cmd_predict_force(args) -> int:
         raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
                          f"> {hi:g} s")
     _check_pool(params, rec)
+    _check_plausible(trains, args.recording)
     _warn_short(trains, args.recording)
     res, pool = predict_force(trains, params, duration)
     from .cli import _inputs
@@ -232,6 +258,7 @@ def _cmd_predict_force(args) -> int:
                       "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration})
     if plot:
         res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
+    _commit()
     if cal is None:
         print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
               "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
@@ -276,6 +303,7 @@ def _cmd_validate_units(args) -> int:
     w0, w1 = _parse_window(args.window)
     if w0 not in (None, 0.0):
         raise InputError("--window", f"starts at {w0:g} s", "0:T1 (the record from its start)")
+    _check_pool(params, rec)   # as the other commands: the --muscle's pool holds every decomposed unit
     if args.force:
         ft, f = _force_csv(args.force, _trains(rec))
         end = float(ft[-1])
@@ -286,6 +314,10 @@ def _cmd_validate_units(args) -> int:
     if not (t1 > 0 and t1 <= end + 1e-9):
         raise InputError("--window", f"ends at {t1:g} s", f"(0, {end:g}] s (the force's span)")
     trains = _trains(rec, t1)
+    win = np.asarray(ft) <= t1 + 1e-9
+    _check_plausible(trains, args.recording, (np.asarray(ft)[win], np.asarray(f)[win],
+                                              args.force or f"{args.recording} (ref_signal)",
+                                              "N" if args.force else "arbitrary"), params)
     _warn_short(trains, args.recording, need=3)
     from neuromech.reconstruction import reconstruction_settings
     st = reconstruction_settings(params)   # the drive and hysteresis options shape the predicted trains too
@@ -321,6 +353,7 @@ def _cmd_validate_units(args) -> int:
         "time_s": ("s", "a discharge time predicted for it from the force and the other units")}), **prov)
     if plot:
         loo_plot(loo, plot, title=f"leave-one-out: {Path(args.recording).name}")
+    _commit()
     s = loo.summary()
     print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): median "
           f"nRMSE {s['median_nrmse_percent']:.1f} %, mean r^2 {s['mean_r2']:.3f}, median onset error "

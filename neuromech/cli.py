@@ -137,8 +137,9 @@ def check_output(path: str | os.PathLike, option: str) -> Path:
     subcommand; ``option`` names the flag in the one-line error): empty, a NUL byte, a name too
     long, a symbolic-link loop, under a regular file, a folder, in a folder that is not writable
     (``os.access``, then a probe file: root passes every permission check, not a read-only mount).
-    An existing device or pipe (``/dev/null``) is accepted: it is written through
-    (:func:`neuromech.result.atomic_write`)."""
+    An existing device or pipe (``/dev/null``) is accepted: it is written through at the end
+    (:func:`neuromech.result.atomic_write`), and opened now (:func:`check_stream`: a pipe with no
+    reader is refused)."""
     p = Path(path)
     if not str(path).strip():
         raise InputError(option, "empty path", "a file path")
@@ -154,10 +155,38 @@ def check_output(path: str | os.PathLike, option: str) -> Path:
     if p.exists() and not p.is_file():
         if not os.access(p, os.W_OK):
             raise InputError(option, f"{path}: not writable", "a writable file")
+        check_stream(p, path, option)
         return p
     _check_writable(Path(os.path.realpath(p)), path, option)
     note_new_folder(p.parent)
     return p
+
+
+def check_stream(p: Path, shown, option: str) -> None:
+    """An output that is an existing device or pipe is opened now, without blocking, and kept open
+    for the write (:func:`neuromech.result.hold_stream`): a pipe with no reader is refused here
+    instead of blocking the command forever at its end."""
+    import stat as _stat
+
+    from .result import hold_stream
+
+    try:
+        mode = os.stat(p).st_mode
+        if _stat.S_ISFIFO(mode) or _stat.S_ISCHR(mode):
+            hold_stream(os.fspath(p))
+    except OSError as e:
+        if e.errno == errno.ENXIO:
+            raise InputError(option, f"{shown}: a pipe with no reader", "a file, or a pipe being read") from None
+        raise InputError(option, f"{shown}: cannot be opened ({e.strerror or e})", "a writable file") from None
+
+
+def check_stem_output(p: Path, option: str, derived: Sequence[str] = ()) -> None:
+    """Refuse, before any work, an output ``p`` that is not a regular file (a device, a pipe) when
+    other outputs' names derive from it (``-o run.csv`` -> ``run_summary.json``): they would be
+    regular files beside the device (``/dev/full_summary.json``). ``derived``: the names used."""
+    if derived and p.exists() and not p.is_file():
+        raise InputError(option, f"{p}: a device or a pipe, and {', '.join(derived)} would be named after it",
+                         "a regular file path (or give every output's path)")
 
 
 def check_output_dir(path: str | os.PathLike, option: str) -> Path:
@@ -219,6 +248,15 @@ def check_distinct_outputs(paths: dict, inputs: dict | None = None) -> None:
                 raise InputError(opt, f"{path}: the same file as the input {name}", "a path that is not an input")
 
 
+def commit_outputs() -> None:
+    """Land the command's output set now (:func:`neuromech.result.commit_outputs`; main() runs
+    every writing command in one): called before the summary line, so that a failure to land the
+    files is the command's only line."""
+    from .result import commit_outputs as commit
+
+    commit()
+
+
 # ----------------------------------------------------------------------------- a full disk
 
 #: errno values of a full disk or an exhausted quota
@@ -232,6 +270,8 @@ def disk_full_message(e: OSError) -> str:
 
     path = os.path.abspath(os.fspath(e.filename)) if e.filename else None
     where = ""
+    if path and os.path.exists(path) and not os.path.isfile(path):
+        return f"{path}: {e.strerror or os.strerror(e.errno)} (a device)"
     if path:
         d = os.path.dirname(path)
         while d and not os.path.isdir(d):
@@ -284,27 +324,14 @@ def _cmd_simulate(args) -> int:
     result = cfg.run(args.model, args.solver, {"force": True} if args.force else None)
     wall = time.perf_counter() - t0
 
-    created: list[Path] = []
-    try:
-        if plot is not None:
-            existed = plot.exists()
-            result.plot(plot, title=f"{cfg.params.name}: {cfg.description}" if cfg.description else cfg.params.name)
-            if not existed:
-                created.append(plot)
-        # atomic: a temporary file renamed over the target; then its sidecar out.json
-        result.to_csv(out, parameters=cfg.params, inputs=inputs,
-                      extra={"preset": cfg.params.name, "description": cfg.description})
-        if emg is not None:
-            existed = emg.exists()
-            _save_run_emgfile(emg, cfg, result)
-            if not existed:
-                created.append(emg)
-    except BrokenPipeError:
-        raise   # -o /dev/stdout | head: the reader left (main() exits quietly)
-    except OSError as e:
-        for p in created:  # all or nothing
-            p.unlink(missing_ok=True)
-        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+    # one output set (neuromech.cli.main): the CSV, its sidecar, the plot and the emgfile land together
+    if plot is not None:
+        result.plot(plot, title=f"{cfg.params.name}: {cfg.description}" if cfg.description else cfg.params.name)
+    result.to_csv(out, parameters=cfg.params, inputs=inputs,
+                  extra={"preset": cfg.params.name, "description": cfg.description})
+    if emg is not None:
+        _save_run_emgfile(emg, cfg, result)
+    commit_outputs()   # before the summary line: a failure to land the files is the only line
 
     muscle, spikes = cfg.build()
     f = result.force_N
@@ -494,31 +521,54 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             plain(message, category, filename, lineno, file, line)
 
+    from .result import output_set, release_streams
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("always", NeuromechWarning)
             warnings.showwarning = show
-            return args.func(args)
+            if args.command in UNSET_COMMANDS:
+                return args.func(args)
+            with output_set() as outputs:   # the command's files land together at the end, or none does
+                rc = args.func(args)
+                if rc != 0:
+                    outputs.discard()
+            return rc
     except InputError as e:
         _error(str(e))
         return 2
     except (SolverError, FloatingPointError) as e:
         _error(f"{args.command} failed: {e}")
         return 1
-    except OSError as e:
-        if e.errno not in DISK_FULL:
-            raise
-        _error(f"{args.command} failed: {disk_full_message(e)}; nothing was written under that name")
-        return 1
-    except KeyboardInterrupt:
-        _error("interrupted")
-        return 130
     except BrokenPipeError:  # `neuromech presets | head`: the reader left; nothing more to say
         try:
             sys.stdout = open(os.devnull, "w")
         except OSError:
             pass
         return 0
+    except OSError as e:
+        if e.errno in DISK_FULL:
+            _error(f"{args.command} failed: {disk_full_message(e)}; {_nothing_written(args)}")
+            return 1
+        if getattr(e, "neuromech_output", False):   # an output that could not be written (EIO, EACCES, ...)
+            _error(f"{args.command} failed: {e.filename}: cannot write ({e.strerror or e}); {_nothing_written(args)}")
+            return 1
+        raise
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return 130
+    finally:
+        release_streams()
+
+
+#: Commands that do not run in one output set: ``study`` keeps each part file as it is written
+#: (``--resume`` continues from them), ``reproduce`` each study's folder; ``presets`` writes none.
+UNSET_COMMANDS = ("study", "reproduce", "presets")
+
+
+def _nothing_written(args) -> str:
+    return ("the files already written stay whole" if args.command in UNSET_COMMANDS
+            else "nothing was written")
 
 
 if __name__ == "__main__":  # python -m neuromech.cli

@@ -328,15 +328,16 @@ CFLAGS = ["-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fop
 def cache_dir() -> Path:
     d = os.environ.get("NEUROMECH_CACHE")
     p = Path(d) if d else Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "neuromech"
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-        if not os.access(p, os.W_OK | os.X_OK):
-            raise PermissionError(13, "not writable")
+    try:   # a folder that exists but cannot be written is used read-only (neuromech.cache.get_or_build)
+        if not p.is_dir():
+            p.mkdir(parents=True, exist_ok=True)
+        if not os.access(p, os.R_OK | os.X_OK):
+            raise PermissionError(13, "not readable")
     except OSError as e:
         from .errors import InputError
 
         raise InputError("NEUROMECH_CACHE", f"{p}: cannot use it as the compiled-kernel cache ({e.strerror or e})",
-                         "a writable folder (set NEUROMECH_CACHE)") from None
+                         "a readable folder, or one that can be created (set NEUROMECH_CACHE)") from None
     return p
 
 

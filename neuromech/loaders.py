@@ -171,6 +171,18 @@ def _unwrap(x):
     return x
 
 
+def _check_real(path: str, key: str, x, scalar: bool = False) -> None:
+    """``x`` (a .mat variable) holds real numbers, and one with ``scalar``: complex values and a
+    2 x 2 fsamp were cast (the imaginary part dropped, the first element taken) silently."""
+    a = _unwrap(x)
+    if not isinstance(a, np.ndarray):
+        a = np.asarray(a)
+    if a.dtype.kind == "c":
+        raise InputError(path, f"{key} holds complex values", "real numbers")
+    if scalar and a.dtype != object and a.size != 1:
+        raise InputError(path, f"{key} has shape {'x'.join(map(str, a.shape))}", "one number (a 1 x 1 value)")
+
+
 def _pulse_entries(path: str, mp) -> list[np.ndarray]:
     """The discharge indices of every unit from ``MUPulses`` (a cell vector; or one numeric vector)."""
     mp = np.asarray(mp)
@@ -187,6 +199,7 @@ def _pulse_entries(path: str, mp) -> list[np.ndarray]:
         entries = [mp]
     out = []
     for j, e in enumerate(entries):
+        _check_real(path, f"MUPulses entry {j + 1}", e)
         try:
             # float64 first: files store uint16/int32, and index - 1 must not wrap around
             a = np.asarray(e, dtype=float).ravel()
@@ -247,6 +260,8 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
         if key not in data:
             raise InputError(p, f"missing key {key!r}", "keys fsamp, MUPulses, ref_signal"
                              if require_force else "keys fsamp, MUPulses (ref_signal optional)")
+    _check_real(p, "fsamp", data["fsamp"], scalar=True)
+    _check_real(p, "ref_signal", data.get("ref_signal", np.empty(0)))
     try:
         fs = float(np.asarray(_unwrap(data["fsamp"]), dtype=float).ravel()[0])
     except (TypeError, ValueError, IndexError):

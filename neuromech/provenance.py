@@ -18,7 +18,9 @@ untouched. Beside it, a sidecar with the same stem (``force.csv`` -> ``force.jso
       ...                                        # what the writer adds (e.g. a fit's NRMSE)
     }
 
-Both files are written atomically (:func:`neuromech.result.atomic_write_text`), the CSV first.
+Both files are written atomically (:func:`neuromech.result.atomic_write_text`), the CSV first; in a
+command, both are part of its output set (:func:`neuromech.result.output_set`), the sidecar renamed
+into place last.
 The CSV itself stays deterministic (same input, same bytes); the sidecar holds the date and the
 command line, so it differs from run to run. An output that is a device or a pipe (``-o
 /dev/stdout``) gets no sidecar.
@@ -176,9 +178,10 @@ def sidecar(csv_path: str | os.PathLike, column_info: list[dict], *, parameters:
     """The sidecar of the written CSV at ``csv_path`` (see the module doc), as a dict."""
     from . import __version__
     from .cache import file_sha256
+    from .result import staged_path
 
     p = Path(csv_path)
-    d = {"file": p.name, "file_sha256": file_sha256(p),
+    d = {"file": p.name, "file_sha256": file_sha256(staged_path(p)),   # inside an output set: its temporary
          "generated_by": {"name": "neuromech", "version": __version__, "command_line": command_line()},
          "date_utc": utc_now()}
     if parameters is not None:

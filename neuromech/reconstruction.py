@@ -741,6 +741,10 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
         raise InputError("force", f"{ft.size} times for {f.size} samples", "two equal 1-D arrays, >= 2 samples")
     if not (np.all(np.isfinite(f)) and np.all(np.isfinite(ft))):
         raise InputError("force", "NaN or infinite sample", "finite values")
+    from .plausible import check_contraction, check_discharge_rates
+
+    check_discharge_rates(trains, field_name)
+    check_contraction(ft, f, "force", "arbitrary")   # any unit: a contraction, at a scale arithmetic keeps
     grid = discharge_rate_grid(duration_s, metric_dt_s or RATE_GRID_DT_S)
     f_rec = np.array([np.interp(tr[0], ft, f) for tr in used_trains])
     if hysteresis not in HYSTERESIS_MODES:
@@ -785,8 +789,10 @@ def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: 
     """The force of a contraction from its decomposed trains alone: the reconstructed pool
     (:func:`reconstruct_pool`), then the forward model (:func:`neuromech.simulate.simulate`).
     Returns ``(Result, PoolReconstruction)``; the result's columns are those of ``simulate``."""
+    from .plausible import check_discharge_rates
     from .simulate import check_stability, simulate
 
+    check_discharge_rates(trains, field_name)
     dt = float(params["simulation"]["dt_s"]) if dt_s is None else float(dt_s)
     muscle = Muscle.from_parameters(params)
     check_stability(params, muscle, dt)

@@ -71,7 +71,7 @@ import sys
 import time
 from pathlib import Path
 
-from neuromech.cli import check_distinct_outputs, check_output, check_plot_format, new_folders_note
+from neuromech.cli import check_distinct_outputs, check_output, check_plot_format, check_stem_output, commit_outputs, new_folders_note
 from neuromech.config import check_keys, expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError
 
@@ -254,6 +254,7 @@ def load_design(path: str | os.PathLike, sets=()):
 
 def run(args) -> int:
     out = check_output(Path(args.output), "-o")
+    check_stem_output(out, "-o", [f"--{k}" for k in ("forces", "plot") if getattr(args, k, None) is None])
     stem = out.with_suffix("")
     forces = check_output(Path(args.forces) if args.forces else Path(f"{stem}_forces.csv"), "--forces")
     plot = check_output(Path(args.plot) if args.plot else Path(f"{stem}.png"), "--plot")
@@ -266,12 +267,11 @@ def run(args) -> int:
     design = build_design(raw, base)
     res = design.solve()  # SolverError -> exit 1, nothing written
     prov = dict(parameters=design.params, inputs={"CONFIG": args.config, **design_inputs(raw, base)})
-    try:
-        res.plot(plot)
-        res.forces_to_csv(forces, **prov)
-        res.to_csv(out, **prov)
-    except OSError as e:
-        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+    # one output set (neuromech.cli.main): a failed write (a full disk: exit 1) leaves none of them
+    res.plot(plot)
+    res.forces_to_csv(forces, **prov)
+    res.to_csv(out, **prov)
+    commit_outputs()   # before the summary line
     print(f"neuromech design-fes: {res.summary()}; wall {time.perf_counter() - t0:.1f} s -> {out}, {forces}, {plot}"
           f"{new_folders_note()}",
           file=sys.stderr)

@@ -66,7 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuromech.cli import check_distinct_outputs, check_output, new_folders_note
+from neuromech.cli import check_distinct_outputs, check_output, check_stem_output, commit_outputs, new_folders_note
 from neuromech.config import expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError, check_int, finite_real
 
@@ -266,6 +266,7 @@ def run(args) -> int:
     from .closed_loop import open_loop_baseline
 
     out = check_output(Path(args.output), "-o")
+    check_stem_output(out, "-o", ["--summary"] if args.summary is None else [])
     o = optional_outputs(args, out.with_suffix(""), summary="_summary.json")
     summary, plot = o["summary"], o["plot"]
     t0 = time.perf_counter()
@@ -285,17 +286,16 @@ def run(args) -> int:
         prog.say("open loop: design-fes on the nominal model, then the plant")
         open_loop_baseline(loop, res, ol["period_s"])
     prov = dict(parameters=params, inputs=inputs)
-    try:
-        if plot is not None:
-            res.plot(plot)
-        if merged:
-            res.to_csv(out, sidecar=False)
-            res.summary_to_json(summary, sidecar_of=out, **prov)
-        else:
-            res.summary_to_json(summary)
-            res.to_csv(out, **prov)
-    except OSError as e:
-        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+    # one output set (neuromech.cli.main): a failed write (a full disk: exit 1) leaves none of them
+    if plot is not None:
+        res.plot(plot)
+    if merged:
+        res.to_csv(out, sidecar=False)
+        res.summary_to_json(summary, sidecar_of=out, **prov)
+    else:
+        res.summary_to_json(summary)
+        res.to_csv(out, **prov)
+    commit_outputs()   # before the summary line
     sm = res.summary
     if sm["updates_at_max_amplitude"]:
         print(f"neuromech: warning: the target was out of reach in {sm['updates_at_max_amplitude']} of "

@@ -50,7 +50,7 @@ import sys
 import time
 from pathlib import Path
 
-from neuromech.cli import check_distinct_outputs, check_output, new_folders_note
+from neuromech.cli import check_distinct_outputs, check_output, check_stem_output, commit_outputs, new_folders_note
 from neuromech.config import parameters_from_config, path_values
 from neuromech.errors import InputError
 
@@ -134,6 +134,7 @@ def build_endurance(raw: dict, base_dir: str | os.PathLike = "."):
 
 def run(args) -> int:
     out = check_output(Path(args.output), "-o")
+    check_stem_output(out, "-o", [f"--{k}" for k in ("forces", "summary") if getattr(args, k, None) is None])
     o = optional_outputs(args, out.with_suffix(""), forces="_forces.csv", summary="_summary.json")
     forces, summary, plot = o["forces"], o["summary"], o["plot"]
     t0 = time.perf_counter()
@@ -143,14 +144,13 @@ def run(args) -> int:
     design = build_endurance(raw, base)
     res = design.solve()  # SolverError -> exit 1, nothing written
     prov = dict(parameters=design.params, inputs={"CONFIG": args.config, **path_values(raw, base, ("preset_file",))})
-    try:
-        if plot is not None:
-            res.plot(plot)
-        res.forces_to_csv(forces, **prov)
-        res.summary_to_json(summary)
-        res.to_csv(out, **prov)
-    except OSError as e:
-        raise InputError(e.filename or str(out), f"cannot write ({e.strerror or e})") from None
+    # one output set (neuromech.cli.main): a failed write (a full disk: exit 1) leaves none of them
+    if plot is not None:
+        res.plot(plot)
+    res.forces_to_csv(forces, **prov)
+    res.summary_to_json(summary)
+    res.to_csv(out, **prov)
+    commit_outputs()   # before the summary line
     written = ", ".join(str(p) for p in (out, forces, summary, plot) if p is not None)
     print(f"neuromech design-endurance: {res.summary_line()}; wall {time.perf_counter() - t0:.1f} s -> {written}"
           f"{new_folders_note()}", file=sys.stderr)
