@@ -170,12 +170,13 @@ def check_stream(p: Path, shown, option: str) -> None:
 
     from .result import hold_stream
 
+    mode = 0
     try:
         mode = os.stat(p).st_mode
         if _stat.S_ISFIFO(mode) or _stat.S_ISCHR(mode):
             hold_stream(os.fspath(p))
     except OSError as e:
-        if e.errno == errno.ENXIO:
+        if e.errno == errno.ENXIO and _stat.S_ISFIFO(mode):
             raise InputError(option, f"{shown}: a pipe with no reader", "a file, or a pipe being read") from None
         raise InputError(option, f"{shown}: cannot be opened ({e.strerror or e})", "a writable file") from None
 

@@ -118,3 +118,104 @@ def test_damaged_rate_table_is_rebuilt(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "damaged" in err and str(npz) in err
     assert np.array_equal(first.gain, again.gain) and cache.problem(npz) is None
+
+
+# ----------------------------------------------------------------------------- damaged folders, bounds
+
+def _build(calls):
+    def build(out):
+        calls.append(out)
+        out.write_bytes(b"x" * 1000)
+    return build
+
+
+@pytest.mark.parametrize("what", ["entry", "sidecar", "lock"])
+def test_a_directory_in_place_of_an_entry_its_sidecar_or_its_lock_is_cleared(tmp_path, capsys, what):
+    """Used to be an IsADirectoryError, every run."""
+    path, calls = tmp_path / "entry.bin", []
+    cache.get_or_build(path, _build(calls), Path.read_bytes)
+    target = {"entry": path, "sidecar": cache.sidecar(path), "lock": path.with_name("entry.bin.lock")}[what]
+    target.unlink()
+    (target / "sub").mkdir(parents=True)
+    assert cache.get_or_build(path, _build(calls), Path.read_bytes) == b"x" * 1000
+    assert cache.problem(path) is None and len(calls) == (1 if what == "lock" else 2)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["entry.bin", "entry.bin.lock", "entry.bin.sha256"]
+
+
+def test_a_read_only_cache_is_used_read_only(tmp_path, monkeypatch):
+    """Valid entries load; a missing one is built in a private folder; the cache is not touched."""
+    calls = []
+    cache.get_or_build(tmp_path / "a.bin", _build(calls), Path.read_bytes)
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    monkeypatch.setattr(cache, "_writable", lambda folder: False)
+    monkeypatch.setattr(os, "utime", lambda *a, **k: (_ for _ in ()).throw(PermissionError(13, "read-only")))
+    assert cache.get_or_build(tmp_path / "a.bin", _build(calls), Path.read_bytes) == b"x" * 1000
+    assert len(calls) == 1
+    assert cache.get_or_build(tmp_path / "b.bin", _build(calls), Path.read_bytes) == b"x" * 1000
+    assert len(calls) == 2 and cache.private_dir() in calls[1].parents
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
+
+
+def test_a_read_only_cache_folder_is_not_refused(tmp_path, monkeypatch):
+    from neuromech import kernel
+
+    monkeypatch.setenv("NEUROMECH_CACHE", str(tmp_path))
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: real(p, mode) and not (mode & os.W_OK))
+    assert kernel.cache_dir() == tmp_path
+
+
+def test_no_space_names_the_entry(tmp_path):
+    import errno
+
+    def build(out):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(OSError) as e:
+        cache.get_or_build(tmp_path / "entry.bin", build, Path.read_bytes)
+    assert e.value.filename == str(tmp_path / "entry.bin")
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp-")]   # the build's folder removed
+
+
+def test_stale_temporaries_are_removed_live_ones_kept(tmp_path):
+    import time
+
+    dead = tmp_path / ".tmp-999999999-abc"     # no such process
+    old = tmp_path / f".tmp-{os.getpid()}-old"  # this process, but older than STALE_TMP_S
+    live = tmp_path / f".tmp-{os.getpid()}-live"
+    legacy = tmp_path / ".tmp-k2j3h4.sha256"   # an older version's sidecar temporary, a day old
+    for p in (dead, old, live):
+        p.mkdir()
+    legacy.write_text("{}")
+    t = time.time()
+    os.utime(dead, (t - 5, t - 5))
+    os.utime(old, (t - cache.STALE_TMP_S - 10,) * 2)
+    os.utime(legacy, (t - 86400,) * 2)
+    cache.get_or_build(tmp_path / "entry.bin", _build([]), Path.read_bytes)   # a build cleans
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert live.name in names and dead.name not in names and old.name not in names and legacy.name not in names
+
+
+def test_the_cache_is_bounded_least_recently_used_first(tmp_path, monkeypatch):
+    import time
+
+    calls = []
+    for j in range(4):
+        cache.get_or_build(tmp_path / f"e{j}.bin", _build(calls), Path.read_bytes)
+        t = time.time() - 100 + j
+        os.utime(tmp_path / f"e{j}.bin", (t, t))
+    monkeypatch.setenv("NEUROMECH_CACHE_MAX_MB", "0.0035")   # 3.5 entries of 1000 bytes
+    cache.get_or_build(tmp_path / "e0.bin", _build(calls), Path.read_bytes)   # used: now the most recent
+    cache.get_or_build(tmp_path / "e4.bin", _build(calls), Path.read_bytes)   # 5 entries: evict 2
+    assert sorted(p.name for p in cache.entries(tmp_path)) == ["e0.bin", "e3.bin", "e4.bin"]
+    assert not (tmp_path / "e1.bin.sha256").exists() and not (tmp_path / "e1.bin.lock").exists()
+    assert len(calls) == 5   # e0 was loaded, not rebuilt
+    monkeypatch.setenv("NEUROMECH_CACHE_MAX_MB", "0")   # unbounded
+    assert cache.max_bytes() == float("inf")
+    monkeypatch.setenv("NEUROMECH_CACHE_MAX_MB", "lots")
+    from neuromech.errors import InputError
+
+    with pytest.raises(InputError, match="NEUROMECH_CACHE_MAX_MB"):
+        cache.max_bytes()
+    monkeypatch.delenv("NEUROMECH_CACHE_MAX_MB")
+    assert cache.max_bytes() == cache.DEFAULT_MAX_MB * 1e6

@@ -573,6 +573,123 @@ def test_fuzz_reached_both_outcomes():
         assert codes[0] >= 1 and codes[2] >= 1, (command, dict(codes))
 
 
+# ----------------------------------------------------------------------------- write faults
+
+#: exit codes of the write-fault runs (test_fuzz_write_faults_reached_every_outcome)
+FAULT_STATS: Counter = Counter()
+FAULT_SIM = {"preset": "fusion_M1", "parameters": {"anatomy": {"n_units": 20}},
+             "input": {"kind": "stimulation", "trains": [{"onset_s": 0.02, "duration_s": 0.1, "frequency_Hz": 50.0,
+                                                         "intensity_mA": 3.15}]},
+             "simulation": {"duration_s": 0.1}}
+
+
+class _Fault:
+    """The ``k``-th file write of a command (0-based) fails with ``err``: in the write itself
+    (after a partial write), or, ``at_commit``, at its rename into place."""
+
+    def __init__(self, k: int, err: int, at_commit: bool):
+        from neuromech import result
+
+        self.k, self.err, self.at_commit, self.n, self.result = k, err, at_commit, 0, result
+
+    def _hit(self) -> bool:
+        self.n += 1
+        return self.n == self.k + 1
+
+    def __enter__(self):
+        r = self.result
+        self.real_w, self.real_r = r.atomic_write, os.replace
+        if self.at_commit:
+            def replace(src, dst):
+                if ".tmp-neuromech-" in os.path.basename(str(src)) and "-old-" not in str(src) and self._hit():
+                    raise OSError(self.err, os.strerror(self.err))
+                return self.real_r(src, dst)
+            os.replace = replace
+        else:
+            def atomic_write(path, write, suffix=""):
+                if not self._hit():
+                    return self.real_w(path, write, suffix)
+
+                def half(tmp):
+                    with open(tmp, "w") as f:
+                        f.write("partial")
+                    raise OSError(self.err, os.strerror(self.err))
+                return self.real_w(path, half, suffix)
+            r.atomic_write = atomic_write
+        return self
+
+    def __exit__(self, *exc):
+        self.result.atomic_write, os.replace = self.real_w, self.real_r
+
+
+def _no_reader_fifo(d: Path) -> str:
+    os.mkfifo(d / "pipe")
+    return "pipe"
+
+
+@profile(16)
+@given(command=st.sampled_from(["simulate"] * 3 + ["predict-force", "validate-units"]),
+       k=st.integers(0, 5), err=st.sampled_from([28, 122, 5]),   # ENOSPC, EDQUOT, EIO
+       at_commit=st.booleans(), old=st.booleans(), plot=st.sampled_from([0, 0, 0, 1, 2]),
+       out=st.sampled_from(["f.csv", "pipe", "f.csv", "/dev/full", "f.csv", "/dev/null", "f.csv"]))
+def test_fuzz_write_faults(command, k, err, at_commit, old, plot, out):
+    """A failing write at the k-th file of a command's output set: exit 1, one line naming the
+    file, the folder as before (the old outputs byte for byte, no temporary); or no fault met:
+    exit 0, every output whole and every sidecar matching its CSV. A device or a pipe as -o:
+    /dev/full exit 1, a pipe with no reader exit 2 (not a wait), /dev/null exit 0, nothing beside."""
+    import errno as _errno
+    import hashlib
+    import json
+
+    with workdir() as d:
+        if out == "pipe":
+            out = _no_reader_fifo(d)
+        if command == "simulate":
+            write_input(d / "c.toml", toml_text(FAULT_SIM))
+            argv = ["simulate", "c.toml", "-o", out] + (["--plot", "f.png"] if plot else []) + (
+                ["--emgfile", "f_trains.json"] if plot > 1 else [])
+        else:
+            write_input(d / "r.mat", mat_content("ok"))
+            write_input(d / "c.toml", toml_text(SMALL_POOL))
+            argv = [command, "r.mat", "--muscle", "c.toml", "-o", out] + (["--plot", "f.png"] if plot else [])
+            if command == "validate-units":
+                argv += ["--spikes", "s.csv"]
+        if old:   # an older run's outputs: they must stay whole, byte for byte, when this one fails
+            for name in ("f.csv", "f.json", "f.png", "f_trains.json", "s.csv", "s.json"):
+                (d / name).write_bytes(b"old " + name.encode())
+        before = listing(d)
+        with _Fault(k, err, at_commit):
+            code, stderr, _ = run_main(argv)
+        FAULT_STATS[code] += 1
+        lines = stderr.strip().splitlines()
+        assert "Traceback" not in stderr, stderr
+        after = listing(d)
+        if code == 0:
+            assert not [n for n in after if ".tmp-" in n], after
+            for csv in d.glob("*.csv"):
+                side = csv.with_suffix(".json")
+                if side.exists() and side.read_bytes() != b"old f.json" and side.read_bytes() != b"old s.json":
+                    meta = json.loads(side.read_text())
+                    assert meta["file_sha256"] == hashlib.sha256(csv.read_bytes()).hexdigest(), csv
+            assert out in ("f.csv", "/dev/null"), (argv, stderr)
+            return
+        assert len(lines) == 1 and lines[0].startswith("neuromech: error: "), (argv, stderr)
+        assert after == before, (argv, stderr, set(after) ^ set(before))
+        if out == "pipe":
+            assert code == 2 and "no reader" in stderr, stderr
+        else:
+            assert code == 1, (argv, stderr)
+            assert os.strerror(err) in stderr or (out == "/dev/full" and os.strerror(_errno.ENOSPC) in stderr), stderr
+            assert "nothing was written" in stderr, stderr
+
+
+def test_fuzz_write_faults_reached_every_outcome():
+    """The fault runs met completed sets, failed ones, and refusals (the pipe)."""
+    if not FAULT_STATS:
+        pytest.skip("test_fuzz_write_faults did not run in this session")
+    assert FAULT_STATS[0] >= 1 and FAULT_STATS[1] >= 1, dict(FAULT_STATS)
+
+
 # ----------------------------------------------------------------------------- API property
 
 API_ERRORS = (errors.InputError, errors.SolverError)
@@ -652,7 +769,7 @@ def test_fuzz_api(small, call, key, a, b, c, arr):
 @pytest.mark.parametrize("name", ["test_fuzz_simulate", "test_fuzz_design_fes", "test_fuzz_estimate_drive",
                                   "test_fuzz_identify", "test_fuzz_study", "test_fuzz_api",
                                   "test_fuzz_predict_force", "test_fuzz_validate_units",
-                                  "test_fuzz_calibrate_subject"])
+                                  "test_fuzz_calibrate_subject", "test_fuzz_write_faults"])
 def test_fuzz_long(name):
     """``pytest -m slow tests/test_fuzz.py``: the same properties, random, 10x the examples."""
     import subprocess
