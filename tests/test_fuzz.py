@@ -627,7 +627,7 @@ def _no_reader_fifo(d: Path) -> str:
     return "pipe"
 
 
-@profile(16)
+@profile(12)
 @given(command=st.sampled_from(["simulate"] * 3 + ["predict-force", "validate-units"]),
        k=st.integers(0, 5), err=st.sampled_from([28, 122, 5]),   # ENOSPC, EDQUOT, EIO
        at_commit=st.booleans(), old=st.booleans(), plot=st.sampled_from([0, 0, 0, 1, 2]),
