@@ -330,8 +330,7 @@ RECORDING_FORMATS = ("auto", "mat", "emgfile", "openhdemg-otb", "openhdemg-demus
 def format_args(s, what: str) -> None:
     """``--format`` and ``--mus-directory``: how to read ``what`` (a decomposed recording)."""
     s.add_argument("--format", choices=RECORDING_FORMATS, default="auto",
-                   help=f"how to read {what}: auto (from the suffix), or through openhdemg (neuromech[openhdemg]) "
-                        "(default: auto)")
+                   help=f"how to read {what}: auto (from the suffix), or through openhdemg (neuromech[openhdemg])")
     s.add_argument("--mus-directory", metavar="DIR", help=f"with --format openhdemg-delsys: the folder of the "
                    f"decomposition (*Firings*, *Stats*, *MUAPs*); {what} is then the raw-EMG .mat")
 

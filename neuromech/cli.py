@@ -35,12 +35,13 @@ class _UsageError(Exception):
 
 class HelpFormatter(argparse.HelpFormatter):
     """The help of every command and subcommand (set once, in :class:`_Parser`): each option that
-    takes a value and has a default ends with ``(default: X)``; descriptions are %-formatted like
+    takes a value and has a default ends with ``(default: X)``, once (a help that already says its
+    default gets no second one); descriptions are %-formatted like
     help strings, so ``%%`` prints as ``%`` in both."""
 
     def _get_help_string(self, action):
         text = action.help or ""
-        if (action.option_strings and action.nargs != 0 and "%(default)" not in text
+        if (action.option_strings and action.nargs != 0 and "%(default)" not in text and "(default:" not in text
                 and action.default not in (None, argparse.SUPPRESS)):
             text += (" " if text else "") + "(default: %(default)s)"
         return text

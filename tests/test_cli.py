@@ -430,6 +430,27 @@ def test_every_help_shows_the_defaults_and_no_double_percent(capsys):
     assert "% MVC" in run(capsys, "estimate-drive", "--help")[1]
 
 
+def test_no_help_prints_a_default_twice(capsys):
+    """No option of any command says its default twice (a help text that names its default and
+    the formatter's own "(default: X)" would)."""
+    import argparse
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    seen = 0
+    for name, sp in [(None, parser), *sorted(sub.choices.items())]:
+        out = run(capsys, *([name] if name else []), "--help")[1]
+        for a in sp._actions:
+            if a.option_strings and a.help is not argparse.SUPPRESS:
+                entry = _help_entry(out, a)
+                assert entry.count("(default:") <= 1, (name, a.option_strings, entry)
+                seen += 1
+    assert seen > 100
+    fmt = _help_entry(run(capsys, "predict-force", "--help")[1],
+                      next(a for a in sub.choices["predict-force"]._actions if "--format" in a.option_strings))
+    assert fmt.count("(default: auto)") == 1, fmt
+
+
 def test_reproduce_help_lists_the_studies(capsys):
     from neuromech.studies import STUDY_NAMES
 
