@@ -222,6 +222,21 @@ def _order_units(path: str, pulses: list[np.ndarray], n: int, unit_order) -> np.
     return order.astype(np.int64) - 1
 
 
+#: Keys that mark a .mat of another layout: (keys, what it is, the format that reads it, what else it needs)
+OTHER_MAT_LAYOUTS = ((("SamplingFrequency", "Data"), "an OTB+ export", "openhdemg-otb", ""),
+                     (("Fs", "Data", "Channels"), "a Delsys export", "openhdemg-delsys",
+                      " with input.mus_directory (--mus-directory)"))
+
+
+def _other_format(data: dict) -> str:
+    """``"; it looks like ..."`` naming the format that reads a .mat of another known layout, else ''."""
+    for keys, what, fmt, needs in OTHER_MAT_LAYOUTS:
+        if all(k in data for k in keys):
+            return (f"; it looks like {what} ({', '.join(keys)}): read it with input.format = \"{fmt}\" "
+                    f"(--format {fmt}){needs}, pip install 'neuromech[openhdemg]'")
+    return ""
+
+
 def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
                         unit_order: str | Sequence[int] | None = None,
                         require_force: bool = True) -> DecomposedRecording:
@@ -245,7 +260,7 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
         raise InputError(p, f"not a readable MATLAB v5 file ({reason})") from None
     for key in ("fsamp", "MUPulses", "ref_signal") if require_force else ("fsamp", "MUPulses"):
         if key not in data:
-            raise InputError(p, f"missing key {key!r}", "keys fsamp, MUPulses, ref_signal"
+            raise InputError(p, f"missing key {key!r}" + _other_format(data), "keys fsamp, MUPulses, ref_signal"
                              if require_force else "keys fsamp, MUPulses (ref_signal optional)")
     try:
         fs = float(np.asarray(_unwrap(data["fsamp"]), dtype=float).ravel()[0])

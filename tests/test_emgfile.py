@@ -92,6 +92,35 @@ def test_openhdemg_readers_without_the_extra_say_how_to_install(tmp_path, monkey
         load_recording(p, fmt="openhdemg-otb")
 
 
+def test_an_otb_or_delsys_mat_read_as_auto_names_its_format(tmp_path, capsys):
+    """A .mat in OTB+'s or Delsys's layout, read with format "auto" (our .mat reader), is refused
+    in one line that names the format reading it; our own layout missing fsamp is not."""
+    from scipy.io import savemat
+
+    from neuromech.cli import main
+
+    otb, delsys, ours = tmp_path / "otb.mat", tmp_path / "delsys.mat", tmp_path / "ours.mat"
+    savemat(otb, {"Data": np.zeros((10, 2)), "SamplingFrequency": 2048.0, "Time": np.arange(10) / 2048.0,
+                  "Description": np.array(["HD-sEMG", "force"], dtype=object)})
+    savemat(delsys, {"Fs": np.full(2, 2000.0), "Data": np.zeros((2, 10)),
+                     "Channels": np.array(["EMG 1", "Force"], dtype=object)})
+    savemat(ours, {"MUPulses": np.array([[np.array([[5, 9]])]], dtype=object), "ref_signal": np.zeros((1, 10))})
+    for p, fmt in ((otb, "openhdemg-otb"), (delsys, "openhdemg-delsys")):
+        with pytest.raises(InputError) as e:
+            load_recording(p)
+        msg = str(e.value)
+        assert "missing key 'fsamp'" in msg and f'input.format = "{fmt}"' in msg and f"--format {fmt}" in msg, msg
+        assert "\n" not in msg
+    assert "mus_directory" in str(pytest.raises(InputError, load_recording, delsys).value)
+    assert "input.format" not in str(pytest.raises(InputError, load_recording, ours).value)
+    cfg = tmp_path / "c.toml"   # the command line says the same, exit 2
+    cfg.write_text(CFG.format(path=otb))
+    assert main(["simulate", str(cfg), "-o", str(tmp_path / "f.csv")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert 'input.format = "openhdemg-otb"' in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "f.csv").exists()
+
+
 CFG = """
 preset = "fusion_M1"
 [input]
@@ -177,6 +206,8 @@ def test_otb_file_through_openhdemgs_reader_runs_a_config(tmp_path):
 
     p = os.path.join(os.path.dirname(emg.__file__), "decomposed_test_files", "otb_testfile.mat")
     rec = load_recording(p, fmt="openhdemg-otb", unit_order=None)
+    with pytest.raises(InputError, match='input.format = "openhdemg-otb"'):   # openhdemg's own OTB sample
+        load_recording(p)
     theirs = emg.emg_from_samplefile()
     assert rec.n_decomposed == theirs["NUMBER_OF_MUS"]
     for i in range(rec.n_decomposed):   # openhdemg's 0-based samples -> our times
