@@ -6,7 +6,7 @@
         [--unit N|mvc_percent|arbitrary] [--plateau-percent L] [--window T0:T1] [--plot FIG.png]
 
 REC.mat: a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``). FORCE.csv:
-``time_s,force_N`` (N), covering the recording's discharges; with ``--force`` the .mat's
+``time_s,force_N`` (N), covering the recording's discharges (``--column NAME``: another column); with ``--force`` the .mat's
 ``ref_signal`` is not read. ``predict-force`` never reads the recording's force (its length, the
 record's duration, is the default ``--duration``; without ``ref_signal``, 1 s past the last
 discharge). ``validate-units`` reads the force
@@ -60,10 +60,16 @@ def _span(trains) -> tuple[float, float]:
     return min(a[0] for a in nz), max(a[-1] for a in nz)
 
 
-def _force_csv(path: str, trains, option: str = "--force"):
+def _force_csv(path: str, trains, option: str = "--force", column: str | None = None):
+    """(time, force) of FORCE.csv's ``column`` (default force_N), covering the recording's discharges."""
     from neuromech.loaders import read_force_csv
 
-    t, f, name = read_force_csv(path, column="force_N")
+    try:
+        t, f, name = read_force_csv(path, column=column or "force_N")
+    except InputError as e:
+        if column is None and "not in the header" in str(e):   # name the option that picks another column
+            raise InputError(option, f"{e}; name the force column in N with --column NAME") from None
+        raise
     lo, hi = _span(trains)
     if t[0] > lo + 1e-9 or t[-1] < hi - 1e-9:
         raise InputError(option, f"{path}: the force covers {t[0]:g}..{t[-1]:g} s, not the recording's "
@@ -110,7 +116,7 @@ def _cmd_calibrate_subject(args) -> int:
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args)
     trains = _trains(rec)
-    ft, f = _force_csv(args.force, trains)
+    ft, f = _force_csv(args.force, trains, column=args.column)
     from .subject import check_force
 
     ft, f = check_force(ft, f, args.force)
@@ -187,6 +193,7 @@ def register_calibrate_subject(subparsers) -> None:
                                           "subject file every command takes as --muscle.")
     _recording_args(s)
     s.add_argument("--force", required=True, metavar="FORCE.csv", help="time_s,force_N (N)")
+    s.add_argument("--column", metavar="NAME", help="the force column of FORCE.csv, in N (default: force_N)")
     s.add_argument("--muscle", required=True, metavar="CFG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="subject.toml")
     s.add_argument("--plot", metavar="FIG.png", help="recorded vs calibrated force")
@@ -277,7 +284,7 @@ def _cmd_validate_units(args) -> int:
     if w0 not in (None, 0.0):
         raise InputError("--window", f"starts at {w0:g} s", "0:T1 (the record from its start)")
     if args.force:
-        ft, f = _force_csv(args.force, _trains(rec))
+        ft, f = _force_csv(args.force, _trains(rec), column=args.column)
         end = float(ft[-1])
     else:
         ft, f = rec.time_s, rec.force
@@ -357,6 +364,7 @@ def register_validate_units(subparsers) -> None:
     s.add_argument("-o", "--output", required=True, metavar="loo.csv")
     s.add_argument("--spikes", required=True, metavar="loo_spikes.csv", help="predicted trains: unit,time_s")
     s.add_argument("--force", metavar="FORCE.csv", help="time_s,force_N instead of the .mat's ref_signal")
+    s.add_argument("--column", metavar="NAME", help="the force column of FORCE.csv (default: force_N)")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force (not needed)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau, %% MVC (not needed)")
     s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s, e.g. 0:36 for GM_30 (default: the whole record)")

@@ -474,7 +474,27 @@ def test_force_csv_without_force_N(tmp_path, capsys, truth, files, command):
     if command == "validate-units":
         argv += ["--spikes", spikes]
     msg = assert_user_error(capsys, [out, spikes], *argv)
-    assert "force_N" in msg
+    assert "force_N" in msg and "--column" in msg
+
+
+def test_calibrate_subject_reads_the_force_column_named_by_column(tmp_path, capsys, truth, files):
+    """--column picks FORCE.csv's force: the true force under another name beside a force_N twice
+    as large gives the truth's F_max (force_N would give about twice it)."""
+    t, f = truth.result.time_s, truth.result.force_N
+    csv = tmp_path / "f.csv"
+    with open(csv, "w") as fh:
+        fh.write("time_s,force_N,load_cell_N\n")
+        for a, b in zip(t, f):
+            fh.write(f"{a:.6f},{2 * b:.6f},{b:.6f}\n")
+    subj = tmp_path / "subject.toml"
+    code, _, err = run(capsys, "calibrate-subject", files["mat"], "--force", csv, "--column", "load_cell_N",
+                       "--muscle", param_file(tmp_path / "tibialis100.toml"), "-o", subj, "--quiet")
+    assert code == 0, err
+    F = tomllib.loads(subj.read_text())["parameters"]["mechanics"]["F_max_N"]
+    assert F == pytest.approx(F_MAX_TRUE, rel=0.15)
+    msg = assert_user_error(capsys, [tmp_path / "o.toml"], "calibrate-subject", files["mat"], "--force", csv,
+                            "--column", "nothing", "--muscle", files["cfg"], "-o", tmp_path / "o.toml")
+    assert "'nothing'" in msg and "load_cell_N" in msg
 
 
 @pytest.mark.parametrize("command", ["calibrate-subject", "validate-units"])
