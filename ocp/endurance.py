@@ -91,6 +91,11 @@ class ContractionSchedule:
     def column(self) -> str:
         return "intensity_mA" if self.amplitude_name == "intensity" else "pulse_width_us"
 
+    @property
+    def amplitude_label(self) -> tuple[str, str]:
+        """(what the amplitude is, its unit): ("intensity", "mA") or ("pulse width", "us")."""
+        return ("intensity", "mA") if self.amplitude_name == "intensity" else ("pulse width", "us")
+
     def column_info(self) -> list[dict]:
         from neuromech.provenance import columns
 
@@ -163,10 +168,14 @@ class EnduranceResult:
         failed = sum(s.status not in OK_STATUSES for s in self.solves)
         last = f"{len(self.solves)} solves ({failed} failed: not counted as reachable)" if failed else \
             f"{len(self.solves)} solves, all {', '.join(sorted({s.status for s in self.solves}))}"
-        return (f"held {self.held_designed} contractions (exact model) vs baseline "
-                f"{b['held']} (constant {b['frequency_Hz']:g} Hz, {b['amplitude']:.3g}), best constant "
-                f"{b['best_constant_held']} ({b['best_constant_any_frequency_held']} at "
-                f"{b['best_constant_any_frequency_Hz']:g} Hz); target {self.target_N:.1f} N; {last}; "
+        what, unit = self.schedule.amplitude_label
+        f = b["frequency_Hz"]
+        return (f"held {self.held_designed} contractions (exact model) against {b['held']} for the baseline "
+                f"(constant {f:g} Hz at {b['amplitude']:.3g} {unit}, the lowest {what} reaching the target in the "
+                f"first contraction), {b['best_constant_held']} for the best constant {what} "
+                f"({b['best_constant_amplitude']:.3g} {unit} at {f:g} Hz) and {b['best_constant_any_frequency_held']} "
+                f"for the best constant frequency ({b['best_constant_any_frequency_Hz']:g} Hz at the maximal {what}); "
+                f"target {self.target_N:.1f} N; {last}; "
                 f"max model error {self.model_error.get('max_abs_rel', float('nan')) * 100:.1f} %")
 
     def to_csv(self, path, sidecar: bool = True, **provenance) -> None:
@@ -202,7 +211,8 @@ class EnduranceResult:
     def summary_to_json(self, path) -> None:
         atomic_write_text(path, json.dumps(self.summary(), indent=2) + "\n")
 
-    def plot(self, path) -> None:
+    def plot(self, path=None):
+        """Plateau means, amplitude and frequency per contraction (the figure; written to ``path``)."""
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
@@ -220,11 +230,12 @@ class EnduranceResult:
         ax[0].set_ylabel("plateau mean (N)")
         ax[0].legend(fontsize=8)
         ax[1].plot(j, self.schedule.amplitude, "o-")
-        ax[1].set_ylabel(self.schedule.column)
+        what, unit = self.schedule.amplitude_label
+        ax[1].set_ylabel(f"{what} ({unit})")
         ax[2].plot(j, self.schedule.frequency_Hz, "o-")
         ax[2].set_ylabel("frequency (Hz)")
         ax[2].set_xlabel("contraction")
-        finish_figure(fig, path)
+        return finish_figure(fig, path)
 
 
 def _bounds(name, v, lo, hi, unit):

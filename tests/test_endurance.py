@@ -100,6 +100,25 @@ def test_forces_csv_and_summary_json(solved, tmp_path):
     assert [int(r["held"]) for r in rows] == [int(x >= res.target_N) for x in res.exact_N]
 
 
+def test_summary_line_says_what_each_number_is(solved, tmp_path):
+    """Every amplitude in the printed summary carries its unit and what it is; the figure's
+    amplitude axis says the same (not a CSV column name)."""
+    import re
+
+    m, p, d, res = solved
+    line, b = res.summary_line(), res.baseline
+    assert f"{b['amplitude']:.3g} mA, the lowest intensity reaching the target in the first contraction" in line
+    assert f"best constant intensity ({b['best_constant_amplitude']:.3g} mA at " in line
+    assert f"best constant frequency ({b['best_constant_any_frequency_Hz']:g} Hz at the maximal intensity)" in line
+    for num in re.findall(r"(?<![\w.])(\d+\.\d+)(?![\d.])(?! (?:mA|Hz|N|%))", line):
+        raise AssertionError(f"a number without its unit: {num} in {line!r}")
+    import matplotlib.pyplot as plt
+
+    fig = res.plot()
+    assert [a.get_ylabel() for a in fig.axes] == ["plateau mean (N)", "intensity (mA)", "frequency (Hz)"]
+    plt.close("all")
+
+
 def _cfg(tmp_path, extra=""):
     cfg = tmp_path / "e.toml"
     cfg.write_text('preset = "quadriceps"\n[parameters]\nanatomy.submuscles = [{name = "Q", n_units = 60, '
