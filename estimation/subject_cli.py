@@ -211,11 +211,18 @@ def _cmd_predict_force(args) -> int:
     out = _check_out(args.output, "-o")
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
     _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
+    if args.force:
+        from neuromech.cli import check_distinct_outputs
+
+        check_distinct_outputs({"-o": out, "--plot": plot}, {"--force": args.force})
     cal = _check_subject(args.muscle)
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args)
     trains = _trains(rec)
     lo, hi = _span(trains)
+    force = _force_csv(args.force, trains) if args.force else None   # read and checked before the work
+    if force and not np.ptp(force[1]) > 0:
+        raise InputError("--force", f"{args.force}: a constant force (no range for the NRMSE)", "a varying force")
     if args.duration is not None:
         duration = args.duration
     elif rec.force.size:
@@ -232,20 +239,47 @@ def _cmd_predict_force(args) -> int:
     _check_pool(params, rec)
     _warn_short(trains, args.recording)
     res, pool = predict_force(trains, params, duration)
+    recorded = recorded_force(res, *force) if force else None
     from .cli import _inputs
 
-    res.to_csv(out, parameters=params, inputs=_inputs(args.recording, args.muscle, "REC.mat"),
+    res.to_csv(out, parameters=params, inputs=_inputs(args.recording, args.muscle, "REC.mat")
+               | ({"--force": args.force} if force else {}),
                extra={"calibrated_subject": cal is not None, "n_decomposed_units": int(pool.used.size),
-                      "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration})
+                      "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration}
+               | ({"recorded_force_nrmse": recorded[2]} if recorded else {}))
     if plot:
-        res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
+        fig = res.plot(None, title=f"force predicted from {Path(args.recording).name}")
+        if recorded is not None:
+            overlay_recorded(fig, *recorded)
+        from neuromech.result import finish_figure
+
+        finish_figure(fig, plot)
     if cal is None:
         print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
               "calibrate-subject): F_max and the pool's thresholds are the preset's defaults", file=sys.stderr)
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
-          f"reconstructed: peak {res.force_N.max():.1f} N, wall {res.info.get('wall_s', float('nan')):.2f} s "
-          f"-> {out}{_created()}", file=sys.stderr)
+          f"reconstructed: peak {res.force_N.max():.1f} N"
+          + (f", NRMSE {100 * recorded[2]:.2f} % against {args.force} (eq 29: by its range)" if recorded else "")
+          + f", wall {res.info.get('wall_s', float('nan')):.2f} s -> {out}{_created()}", file=sys.stderr)
     return 0
+
+
+def recorded_force(res, ft, f) -> tuple[np.ndarray, np.ndarray, float]:
+    """The recorded force ``(ft, f)`` (``--force``, N) on the prediction's samples within its span,
+    and the prediction's NRMSE against it (eq 29: the RMS error over the recorded range)."""
+    from neuromech.metrics import nrmse
+
+    m = (res.time_s >= ft[0] - 1e-9) & (res.time_s <= ft[-1] + 1e-9)
+    t = res.time_s[m]
+    ref = np.interp(t, ft, f)
+    return t, ref, nrmse(ref, res.force_N[m])
+
+
+def overlay_recorded(fig, t, ref, e) -> None:
+    """The recorded force on the force axes of predict-force's figure, labelled with the NRMSE."""
+    ax = fig.axes[0]
+    ax.plot(t, ref, color="m", lw=1.4, alpha=0.8, label=f"recorded (prediction NRMSE {100 * e:.1f} %)")
+    ax.legend(fontsize=7, ncol=3, loc="best")
 
 
 def register_predict_force(subparsers) -> None:
@@ -257,6 +291,8 @@ def register_predict_force(subparsers) -> None:
     s.add_argument("-o", "--output", required=True, metavar="force.csv")
     s.add_argument("--plot", metavar="FIG.png")
     s.add_argument("--duration", type=float, metavar="S", help="simulated time, s (default: the record's)")
+    s.add_argument("--force", metavar="FORCE.csv", help="recorded force to compare with, time_s,force_N (N): its "
+                   "NRMSE printed and its curve on --plot (never used for the prediction)")
     s.set_defaults(func=_cmd_predict_force)
 
 
@@ -344,12 +380,15 @@ def loo_plot(loo, path, title: str | None = None):
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
     for ax, name, label in zip(axes, ("nrmse_percent", "r2", "onset_error_s"),
-                               ("nRMSE (%)", "r$^2$", "onset error (s)")):
+                               ("nRMSE (%)", "r$^2$ (1)", "onset error (s)")):
         v = loo.column(name)
-        ax.bar(np.arange(v.size) + 1, v, color="C0")
-        ax.axhline(np.nanmedian(v) if name != "r2" else np.nanmean(v), color="C3", lw=1)
+        ax.bar(np.arange(v.size) + 1, v, color="C0", label="one left-out unit")
+        unit = {"nrmse_percent": " %", "onset_error_s": " s"}.get(name, "")
+        for stat, f, ls in (("mean", np.nanmean, "-"), ("median", np.nanmedian, "--")):
+            ax.axhline(f(v), color="C3", lw=1, ls=ls, label=f"{stat} over the units: {f(v):.3g}{unit}")
         ax.set_xlabel("unit (file order)")
         ax.set_ylabel(label)
+        ax.legend(fontsize=7)
     fig.suptitle(title or "leave-one-out")
     return finish_figure(fig, path)
 

@@ -76,6 +76,34 @@ def atomic_savefig(fig, path: str | os.PathLike, **kw) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, **kw), suffix=os.path.splitext(os.fspath(path))[1] or ".png")
 
 
+def ripple_period(y: np.ndarray, min_cycles: int = 5, min_swing: float = 0.25) -> int | None:
+    """Samples per cycle of ``y``'s oscillation (the median spacing of its upward crossings of the
+    mid-range), or None when there is no ripple that hides the trace: fewer than ``min_cycles``
+    crossings, or a median swing within a cycle below ``min_swing`` of ``y``'s range."""
+    y = np.asarray(y, dtype=float)
+    if y.size < 4 or not np.ptp(y) > 0:
+        return None
+    mid = 0.5 * (y.min() + y.max())
+    up = np.flatnonzero((y[:-1] < mid) & (y[1:] >= mid))
+    if up.size < min_cycles + 1:
+        return None
+    n = int(round(float(np.median(np.diff(up)))))
+    if n < 2:
+        return None
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    swing = maximum_filter1d(y, n, mode="nearest") - minimum_filter1d(y, n, mode="nearest")
+    return n if float(np.median(swing)) >= min_swing * np.ptp(y) else None
+
+
+def cycle_mean(y: np.ndarray, n: int) -> np.ndarray:
+    """``y`` averaged over a centred window of ``n`` samples (one cycle of its ripple: the mean then
+    carries none); the shape of ``y``."""
+    from scipy.ndimage import uniform_filter1d
+
+    return uniform_filter1d(np.asarray(y, dtype=float), n, mode="nearest")
+
+
 def finish_figure(fig, path: str | os.PathLike | None = None, dpi: int = 120):
     """Lay ``fig`` out; with ``path``, write it atomically and close it (every ``plot()`` ends here).
     Returns the figure."""
@@ -185,10 +213,17 @@ class Result:
             axes[1].set_ylabel("k_c (N/m)")
             axes[2].plot(t, self.series["strain"], "C5", label="muscle strain eps_c")
             axes[2].set_ylabel("strain eps_c (1)")
+            # under a stimulation train the fractions swing between 0 and 1 at every pulse, which a raw
+            # trace draws as a solid block: then their mean over one cycle
+            n = ripple_period(self.series["active_fraction"])
             for c, lab in (("active_fraction", "active"), ("relaxing_fraction", "relaxing"),
                            ("relaxed_fraction", "relaxed")):
-                axes[3].plot(t, self.series[c], label=lab)
+                axes[3].plot(t, self.series[c] if n is None else cycle_mean(self.series[c], n), label=lab)
             axes[3].set_ylabel("fibre fraction (1)")
+            if n is not None:
+                dt = float(np.median(np.diff(t)))
+                axes[3].set_title(f"fibre states, mean over each {1e3 * n * dt:.3g} ms cycle "
+                                  "(within a cycle they swing with every pulse)", fontsize=8)
             axes[3].legend(fontsize=7)
         if fatigue:
             for typ in TYPES:

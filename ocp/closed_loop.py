@@ -238,10 +238,13 @@ class ClosedLoopResult:
                            if self.summary.get("open_loop_nrmse") is not None else ""))
         amp = self._columns()[4]
         ax[1].plot(self.time_s, s[amp], lw=0.8)
-        ax[1].set_ylabel(amp)
-        ax[2].plot(self.time_s, s["fatigue_plant"], label="plant")
-        ax[2].plot(self.time_s, s["fatigue_estimated"], "--", label="estimated")
-        ax[2].set_ylabel("capacity lost")
+        ax[1].set_ylabel("intensity (mA)" if amp == "intensity_mA" else "pulse width (us)")
+        # the columns are fractions (0 = fresh, 1 = no force left); drawn in %
+        ax[2].plot(self.time_s, 100 * s["fatigue_plant"], label="plant (true)")
+        ax[2].plot(self.time_s, 100 * s["fatigue_estimated"], "--", label="estimated by the MHE")
+        ax[2].set_ylabel("force capacity lost (%)")
+        ax[2].set_title("fatigue: share of the fresh pool's force capacity lost (share-weighted over the units)",
+                        fontsize=9)
         ax[2].set_xlabel("time (s)")
         ax[2].legend(fontsize=8)
         from neuromech.result import finish_figure

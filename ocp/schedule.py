@@ -211,7 +211,9 @@ class DesignResult:
         a1.set_ylabel(unit)
         a1.set_ylim(bottom=0)
         a1.set_xlabel("time (s)")
-        a0.set_title(title or f"{self.status}: {s.n_pulses} pulses, {s.charge_nC:.3g} nC, {self.iterations} it, "
-                     f"solve {self.solve_s:.2f} s", fontsize=9)
+        # what was designed first; the optimiser's report (IPOPT's return status) below it
+        a0.set_title(title or f"designed FES schedule: {s.n_pulses} pulses, charge {s.charge_nC / 1e3:.3g} uC, "
+                     f"exact-model NRMSE {100 * self.nrmse_exact:.1f} %\n(IPOPT: {self.status}, {self.iterations} "
+                     f"iterations, solve {self.solve_s:.2f} s)", fontsize=9)
         return finish_figure(fig, path, dpi=120)
 

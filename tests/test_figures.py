@@ -119,3 +119,78 @@ def test_no_stiffness_in_N_per_mm_anywhere():
             if "N/mm" in p.read_text():
                 hits.append(str(p.relative_to(ROOT)))
     assert not hits
+
+
+def test_fibre_fractions_of_a_stimulation_train_are_drawn_as_their_cycle_mean():
+    """Under a 50 Hz train the fibre states swing between 0 and 1 at every pulse: the panel draws
+    their mean over one 20 ms cycle (flat here, at the duty cycle), not the solid block of the raw
+    trace; a slow change (no such ripple) is drawn as it is."""
+    t = np.arange(0.0, 2.0, 1e-4)
+    on = ((t % 0.02) < 0.008).astype(float)            # active 40 % of each 20 ms cycle
+    res = _result("hill")
+    res.series = {c: np.interp(t, np.linspace(0, 1, 101), v) if c != "time_s" else t for c, v in res.series.items()}
+    res.series.update(active_fraction=on, relaxing_fraction=1.0 - on, relaxed_fraction=0 * t)
+    fig = res.plot()
+    check_figure(fig)
+    ax = fig.axes[3]
+    active = next(ln for ln in ax.lines if ln.get_label() == "active").get_ydata()
+    mid = (t > 0.1) & (t < 1.9)
+    assert np.ptp(active[mid]) < 0.02 and abs(np.mean(active[mid]) - 0.4) < 0.01
+    assert "20 ms cycle" in ax.get_title()
+    plt.close(fig)
+    slow = _result("hill")                               # sin(t) + 1: no ripple
+    fig = slow.plot()
+    np.testing.assert_array_equal(fig.axes[3].lines[0].get_ydata(), slow.series["active_fraction"])
+    assert fig.axes[3].get_title() == ""
+    plt.close(fig)
+
+
+def test_control_fes_figure_names_its_quantities_with_units():
+    from ocp.closed_loop import ClosedLoopResult, LoopSettings
+
+    t = np.linspace(0, 10, 201)
+    series = {c: np.abs(np.sin(t)) for c in ClosedLoopResult.COLUMNS}
+    series["fatigue_plant"] = np.linspace(0, 0.5, t.size)
+    res = ClosedLoopResult(t, series, {"closed_loop_nrmse": 0.03, "open_loop_nrmse": None}, LoopSettings())
+    fig = res.plot()
+    check_figure(fig)
+    assert fig.axes[1].get_ylabel() == "intensity (mA)"
+    assert fig.axes[2].get_ylabel() == "force capacity lost (%)"
+    assert "capacity lost" in fig.axes[2].get_title()      # what it is, said on the panel
+    np.testing.assert_allclose(fig.axes[2].lines[0].get_ydata(), 100 * series["fatigue_plant"])   # drawn in %
+    plt.close(fig)
+
+
+def test_design_fes_figure_title_says_what_was_designed():
+    from ocp.schedule import DesignResult, Schedule
+
+    t = np.linspace(0, 1, 101)
+    s = Schedule(np.array([0.0, 0.05, 0.1]), np.array([2.0, 2.5, 3.0]), np.full(3, 500.0))
+    r = DesignResult(s, "intensity", "F_c", "Solve_Succeeded", 12, 0.0, {}, t, np.sin(t), np.sin(t), np.sin(t),
+                     0.02, 0.0312, 0.001, 10.0, 0.1, 0.2, 0.1)
+    fig = r.plot()
+    check_figure(fig)
+    title = fig.axes[0].get_title()
+    assert title.startswith("designed FES schedule: 3 pulses")
+    assert f"charge {s.charge_nC / 1e3:.3g} uC" in title and "exact-model NRMSE 3.1 %" in title
+    assert "(IPOPT: Solve_Succeeded, 12 iterations" in title     # the solver's report, named as such
+    plt.close(fig)
+
+
+def test_leave_one_out_figure_labels_its_reference_lines():
+    from estimation.subject_cli import loo_plot
+    from neuromech.metrics import UnitMatch
+    from neuromech.reconstruction import LeaveOneOut
+
+    nr = [5.0, 10.0, 30.0]
+    ms = tuple(UnitMatch(n_discharges=50, nrmse_percent=v, r2=0.9 - k / 10, onset_error_s=0.1 * k,
+                         offset_error_s=0.0) for k, v in enumerate(nr))
+    fig = loo_plot(LeaveOneOut(np.array([1, 2, 3]), ((),) * 3, ms), None)
+    check_figure(fig)
+    ax = fig.axes[0]
+    refs = [ln for ln in ax.lines if not ln.get_label().startswith("_")]
+    assert all(ln.get_label() for ln in refs) and len(refs) == 2
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "mean over the units: 15 %" in labels and "median over the units: 10 %" in labels
+    assert {ln.get_ydata()[0] for ln in refs} == {15.0, 10.0}
+    plt.close(fig)

@@ -11,6 +11,7 @@ is set with margin above that (or, for the real data, at the issue's published C
 """
 from __future__ import annotations
 
+import json
 
 import numpy as np
 import pytest
@@ -632,6 +633,46 @@ def test_subject_file_loads_as_muscle_for_predict_force(calibrated, files, truth
     f_true = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
     # measured 1.3 % (the fit's own contraction: a check that the file carries the fit)
     assert metrics.nrmse(f_true, data[:, 1]) < 0.05
+
+
+def test_predict_force_compares_with_a_recorded_force(calibrated, files, truth, tmp_path, capsys):
+    """--force: the prediction's NRMSE against the recorded force, printed and in the sidecar (eq 29
+    recomputed here from the written CSV), the recorded curve on the figure; never an input."""
+    code, subj = calibrated
+    out, fig, plain = tmp_path / "pf.csv", tmp_path / "pf.png", tmp_path / "plain.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out, "--plot", fig,
+                       "--force", files["force"])
+    assert code == 0, err
+    _, data = read_csv(out)
+    ref = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
+    e = np.sqrt(np.mean((data[:, 1] - ref) ** 2)) / np.ptp(ref)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["recorded_force_nrmse"] == pytest.approx(e, rel=1e-3, abs=1e-4)
+    assert f"NRMSE {100 * e:.2f} % against" in err and fig.stat().st_size > 1000
+    assert run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", plain)[0] == 0
+    assert read_csv(plain)[1].tolist() == data.tolist()           # the force changes nothing predicted
+    flat = save_force(tmp_path / "flat.csv", truth.result.time_s, 0 * truth.result.force_N + 3.0)
+    msg = assert_user_error(capsys, [tmp_path / "o.csv"], "predict-force", files["mat"], "--muscle", subj,
+                            "-o", tmp_path / "o.csv", "--force", flat)
+    assert "--force" in msg and "constant" in msg
+
+
+def test_predict_force_figure_draws_the_recorded_force(truth):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from estimation.subject_cli import overlay_recorded
+
+    res = truth.result
+    fig = res.plot(None)
+    overlay_recorded(fig, res.time_s, 0.9 * res.force_N, 0.0123)
+    line = fig.axes[0].lines[-1]
+    assert line.get_label() == "recorded (prediction NRMSE 1.2 %)"
+    np.testing.assert_allclose(line.get_ydata(), 0.9 * res.force_N)
+    assert "recorded (prediction NRMSE 1.2 %)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    plt.close(fig)
 
 
 def test_subject_file_calibrated_from_the_preset_name(files, truth, tmp_path, capsys):
