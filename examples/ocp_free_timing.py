@@ -7,9 +7,10 @@ A fixed 20 Hz train of 20 pulses at 2 mA holds a mean force F over [0.3, 1] s (e
 sample): the intensities alone, the pulses evenly spread (13.7 Hz); then the intensities and the
 pulse times (intervals 10-100 ms), warm-started from the first. Prints the mean force, the
 tracking error and the charge of each, the intervals the free design chose, and writes its
-schedule, forces and figure. (About 8 s; measured 2026-12-20 under eq 5's default "last": the free
-design 86 iterations, solve 4.6 s, mean force +1.6 %, tracking NRMSE 15.44 % fixed -> 16.54 % free,
-a local optimum; with summed releases 15.45 -> 13.24 %; see the ocp.design docstring.)
+schedule, forces and figure. (About 10-30 s; `python docs/make_numbers.py` reruns it and checks the
+numbers quoted here: the free design 82 iterations, solve 11.6 s, mean force +2.1 %, tracking NRMSE
+15.44 % fixed -> 17.60 % free, a local optimum worse than its warm start; see the ocp.design
+docstring.)
 """
 import sys
 import time

@@ -80,17 +80,13 @@ at 2.4 mA holding a 20 Hz 12-pulse train's plateau over [0.2, 0.6] s, evenly spa
 * the proximal rounds (``timing_proximal``, ``timing_rounds``: each solve adds rho |eta - eta_c|^2
   on the scaled intervals, the centre moves to the solution; "Timing_Not_Settled" if the rounds ran
   out before the largest move fell below ``timing_settle``) were a trust region for the lifted
-  steps; with single shooting they are off by default (they led to a worse local minimum, -21 %
-  instead of -8.7 % on the case above), with multiple shooting the weight is 0.1.
+  steps; with single shooting they are off by default (they led to a worse local minimum on the
+  case above), with multiple shooting the weight is 0.1.
 
-Result on that case: Solve_Succeeded after 55 iterations, solve 1.6 s, exact mean force -8.7 % (a
-10 ms doublet), the plateau error on the exact model 0.0094 against 0.068 evenly spaced
-(tests/test_ocp.py). examples/ocp_free_timing.py (500 units, intensities and times, tracking):
-73 iterations, solve 3.7 s, tracking NRMSE 15.45 % -> 13.24 % (before: Timing_Not_Settled, 52-56
-iterations, 12-19 s, 14.27 %). These numbers are with eq 5's summed releases; under the default
-"last" (2026-12-20) the timing-only case holds 0.34x the even spacing's plateau error (mean force
--16.0 % against -30.3 %) and the example ends at 16.54 % from 15.44 % (86 iterations, 4.6 s): a
-local optimum worse than its warm start. Warm-start free timing from a fixed-timing design.
+On that case the design beats the even spacing's plateau error on the exact model
+(tests/test_ocp.py). examples/ocp_free_timing.py (500 units, intensities and times, tracking) ends
+at a local optimum worse than its warm start (its numbers: docs/ocp.md, rerun and checked by
+docs/make_numbers.py). Warm-start free timing from a fixed-timing design.
 
 Every solution is re-simulated with :func:`neuromech.simulate` (the exact forward model); the
 result holds the optimiser's prediction and the exact force and their NRMSE (eq 29) against the

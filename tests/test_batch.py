@@ -31,6 +31,8 @@ from neuromech.cli import main as cli_main  # noqa: E402
 from neuromech.config import load_config  # noqa: E402
 from neuromech.errors import InputError  # noqa: E402
 
+pytestmark = pytest.mark.extras   # the studies extra (Dask, SALib, tqdm, pyarrow): CI runs it again with every extra
+
 BASE_TOML = """
 [base]
 preset = "fusion_M1"

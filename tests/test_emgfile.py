@@ -5,6 +5,7 @@ from __future__ import annotations
 import builtins
 import gzip
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,17 @@ try:
 except Exception:   # ImportError, or its GUI toolkit missing
     emg = None
 needs_openhdemg = pytest.mark.skipif(emg is None, reason="openhdemg (neuromech[openhdemg]) not installed")
+pytestmark = pytest.mark.extras   # CI runs this module again where the openhdemg extra is installed
+#: CI's extras environment sets it: there openhdemg must import, its tests must not skip
+REQUIRE_OPENHDEMG = os.environ.get("NEUROMECH_REQUIRE_OPENHDEMG") == "1"
+
+
+def test_openhdemg_is_importable_where_ci_requires_it():
+    if not REQUIRE_OPENHDEMG:
+        pytest.skip("NEUROMECH_REQUIRE_OPENHDEMG not set (CI's extras environment sets it)")
+    import openhdemg.library  # noqa: F401  (the error, if any, says why it does not import)
+
+    assert emg is not None
 
 
 def _trains(fs=2048.0):

@@ -47,7 +47,8 @@ from neuromech import cli, errors  # noqa: E402
 
 # random overrides may set fatigue values with fatigue off: accepted with a NeuromechWarning (by
 # design, tests/test_fatigue.py checks it); here it is noise
-pytestmark = pytest.mark.filterwarnings("ignore::neuromech.errors.NeuromechWarning")
+pytestmark = [pytest.mark.filterwarnings("ignore::neuromech.errors.NeuromechWarning"),
+              pytest.mark.extras]   # no warning under any extra's pins either: CI runs it again with every extra
 
 # ----------------------------------------------------------------------------- profiles
 

@@ -20,6 +20,8 @@ from neuromech.result import FATIGUE_COLUMNS, HILL_COLUMNS, TWITCH_COLUMNS
 
 from sidecar_check import check_csv
 
+pytestmark = pytest.mark.extras   # pandas (the pandas extra): CI runs it again with every extra
+
 pd = pytest.importorskip("pandas")
 
 STIM = """

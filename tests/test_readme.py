@@ -119,11 +119,16 @@ def check_quoted_numbers(argv: list[str], stderr: str) -> int:
     mn = _make_numbers()
     text = README.read_text()
     checked = 0
+
+    def start(a):   # identify's --start: two commands differ only there
+        return a[a.index("--start") + 1] if "--start" in a else None
+
     for name, cmd in mn.COMMANDS.items():
-        if cmd[0] != "neuromech" or cmd[1] != argv[0] or Path(cmd[2]).name != Path(argv[1]).name:
+        if cmd[0] != "neuromech" or cmd[1] != argv[0] or Path(cmd[2]).name != Path(argv[1]).name \
+                or start(cmd) != start(argv):
             continue
         for n in mn.NUMBERS:
-            if n.command != name or n.timing:
+            if n.command != name or n.timing or n.file != "README.md":
                 continue
             m = mn.find(n, text)
             assert m, f"README lost the text of {n.name!r} (docs/make_numbers.py)"
@@ -131,6 +136,18 @@ def check_quoted_numbers(argv: list[str], stderr: str) -> int:
             assert m.group("v") == new, f"README says {m.group('v')} for {n.name}, the command prints {new}"
             checked += 1
     return checked
+
+
+def test_every_quoted_number_is_found_where_it_is_quoted():
+    """Each number docs/make_numbers.py checks still has its text in the file that quotes it (the
+    prose and the generator cannot drift apart unseen); every quoting file is one a user reads."""
+    mn = _make_numbers()
+    files = {}
+    for n in mn.NUMBERS:
+        text = files.setdefault(n.file, (ROOT / n.file).read_text())
+        assert mn.find(n, text), f"{n.file} lost the text of {n.name!r} (docs/make_numbers.py)"
+        assert n.command in mn.COMMANDS
+    assert set(files) >= {"README.md", "docs/ocp.md", "examples/ocp_free_timing.py"}
 
 
 @pytest.fixture(scope="module")
@@ -174,3 +191,25 @@ def test_readme_code(kind, text, reason, workdir, monkeypatch, capsys):
         assert code == 0, f"neuromech {' '.join(argv)}: exit {code}: {err}"
         if argv[0] in ("design-fes", "identify") or (argv[0] == "estimate-drive" and "TA_35_D" in argv[1]):
             assert check_quoted_numbers(argv, err) >= (1 if argv[0] == "estimate-drive" else 5)
+
+
+def test_ci_installs_every_extra_with_test_and_checks_the_numbers():
+    """.ci/run's second environment installs every extra pyproject.toml declares together with
+    [test] and runs the `extras` tests with openhdemg required; it runs make_numbers --check; README
+    says what each extra pins and shows the same install."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:   # Python 3.10
+        import tomli as tomllib
+
+    extras = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"])
+    ci = (ROOT / ".ci" / "run").read_text()
+    installs = [set(m.split(",")) for m in re.findall(r"pip install -q -e '\.\[([\w,]+)\]'", ci)]
+    assert {"test"} in installs and extras in installs, (extras, installs)
+    assert 'NEUROMECH_REQUIRE_OPENHDEMG=1 python -m pytest -q -m "extras' in ci
+    assert "python docs/make_numbers.py --check" in ci
+    text = README.read_text()
+    shown = re.search(r"pip install -e '\.\[(test,[\w,]+)\]' && NEUROMECH_REQUIRE_OPENHDEMG=1", text)
+    assert shown and set(shown.group(1).split(",")) == extras
+    for name in extras - {"test"}:
+        assert f"`{name}` (" in text, name
