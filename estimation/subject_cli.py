@@ -2,14 +2,16 @@
 
     neuromech calibrate-subject REC.mat --force FORCE.csv --muscle CFG -o subject.toml [--plot FIG.png]
     neuromech predict-force REC.mat --muscle subject.toml -o force.csv [--plot FIG.png] [--duration S]
+        [--force RECORDED.csv]
     neuromech validate-units REC.mat --muscle CFG -o loo.csv --spikes loo_spikes.csv
         [--unit N|mvc_percent|arbitrary] [--plateau-percent L] [--window T0:T1] [--plot FIG.png]
 
 REC.mat: a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``). FORCE.csv:
-``time_s,force_N`` (N), covering the recording's discharges (``--column NAME``: another column); with ``--force`` the .mat's
-``ref_signal`` is not read. ``predict-force`` never reads the recording's force (its length, the
-record's duration, is the default ``--duration``; without ``ref_signal``, 1 s past the last
-discharge). ``validate-units`` reads the force
+``time_s,force_N`` (N), covering the recording's discharges (``--column NAME``: another column);
+with ``--force`` the .mat's ``ref_signal`` is not read. ``predict-force`` never reads the
+recording's force (its length, the record's duration, is the default ``--duration``; without
+``ref_signal``, 1 s past the last discharge); its ``--force`` is a recorded force only compared
+with (NRMSE printed, curve on ``--plot``). ``validate-units`` reads the force
 (``ref_signal``, or ``--force``) for each left-out unit's recruitment threshold; the force's unit
 does not matter to it (``--unit`` and ``--plateau-percent`` are accepted for symmetry with
 ``estimate-drive`` and only checked).

@@ -243,8 +243,8 @@ class ClosedLoopResult:
         ax[2].plot(self.time_s, 100 * s["fatigue_plant"], label="plant (true)")
         ax[2].plot(self.time_s, 100 * s["fatigue_estimated"], "--", label="estimated by the MHE")
         ax[2].set_ylabel("force capacity lost (%)")
-        ax[2].set_title("fatigue: share of the fresh pool's force capacity lost (share-weighted over the units)",
-                        fontsize=9)
+        ax[2].set_title("fatigue: share of the fresh pool's force capacity lost (0 % fresh, 100 % none left; "
+                        "share-weighted over the units)", fontsize=9)
         ax[2].set_xlabel("time (s)")
         ax[2].legend(fontsize=8)
         from neuromech.result import finish_figure
