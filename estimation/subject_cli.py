@@ -2,14 +2,16 @@
 
     neuromech calibrate-subject REC.mat --force FORCE.csv --muscle CFG -o subject.toml [--plot FIG.png]
     neuromech predict-force REC.mat --muscle subject.toml -o force.csv [--plot FIG.png] [--duration S]
+        [--force RECORDED.csv]
     neuromech validate-units REC.mat --muscle CFG -o loo.csv --spikes loo_spikes.csv
         [--unit N|mvc_percent|arbitrary] [--plateau-percent L] [--window T0:T1] [--plot FIG.png]
 
 REC.mat: a decomposed HD-sEMG recording (``fsamp``, ``MUPulses``, ``ref_signal``). FORCE.csv:
-``time_s,force_N`` (N), covering the recording's discharges; with ``--force`` the .mat's
-``ref_signal`` is not read. ``predict-force`` never reads the recording's force (its length, the
-record's duration, is the default ``--duration``; without ``ref_signal``, 1 s past the last
-discharge). ``validate-units`` reads the force
+``time_s,force_N`` (N), covering the recording's discharges (``--column NAME``: another column);
+with ``--force`` the .mat's ``ref_signal`` is not read. ``predict-force`` never reads the
+recording's force (its length, the record's duration, is the default ``--duration``; without
+``ref_signal``, 1 s past the last discharge); its ``--force`` is a recorded force only compared
+with (NRMSE printed, curve on ``--plot``). ``validate-units`` reads the force
 (``ref_signal``, or ``--force``) for each left-out unit's recruitment threshold; the force's unit
 does not matter to it (``--unit`` and ``--plateau-percent`` are accepted for symmetry with
 ``estimate-drive`` and only checked).
@@ -60,10 +62,16 @@ def _span(trains) -> tuple[float, float]:
     return min(a[0] for a in nz), max(a[-1] for a in nz)
 
 
-def _force_csv(path: str, trains, option: str = "--force"):
+def _force_csv(path: str, trains, option: str = "--force", column: str | None = None):
+    """(time, force) of FORCE.csv's ``column`` (default force_N), covering the recording's discharges."""
     from neuromech.loaders import read_force_csv
 
-    t, f, name = read_force_csv(path, column="force_N")
+    try:
+        t, f, name = read_force_csv(path, column=column or "force_N")
+    except InputError as e:
+        if column is None and "not in the header" in str(e):   # name the option that picks another column
+            raise InputError(option, f"{e}; name the force column in N with --column NAME") from None
+        raise
     lo, hi = _span(trains)
     if t[0] > lo + 1e-9 or t[-1] < hi - 1e-9:
         raise InputError(option, f"{path}: the force covers {t[0]:g}..{t[-1]:g} s, not the recording's "
@@ -117,7 +125,7 @@ def _cmd_calibrate_subject(args) -> int:
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args)
     trains = _trains(rec)
-    ft, f = _force_csv(args.force, trains)
+    ft, f = _force_csv(args.force, trains, column=args.column)
     from .subject import check_force
 
     ft, f = check_force(ft, f, args.force)
@@ -212,6 +220,7 @@ def register_calibrate_subject(subparsers) -> None:
                                           "subject file every command takes as --muscle.")
     _recording_args(s)
     s.add_argument("--force", required=True, metavar="FORCE.csv", help="time_s,force_N (N)")
+    s.add_argument("--column", metavar="NAME", help="the force column of FORCE.csv, in N (default: force_N)")
     s.add_argument("--muscle", required=True, metavar="CFG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="subject.toml")
     s.add_argument("--plot", metavar="FIG.png", help="recorded vs calibrated force")
@@ -252,15 +261,18 @@ def _cmd_predict_force(args) -> int:
     out = _check_out(args.output, "-o")
     plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
     _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
-    if args.recruitment_force:
-        from neuromech.cli import check_distinct_outputs
+    from neuromech.cli import check_distinct_outputs
 
-        check_distinct_outputs({"-o": out, "--plot": plot}, {"--recruitment-force": args.recruitment_force})
+    check_distinct_outputs({"-o": out, "--plot": plot}, {"--force": args.force,
+                                                         "--recruitment-force": args.recruitment_force})
     cal = _check_subject(args.muscle)
     params, _ = _load_muscle(args.muscle)
     rec = _recording(args)
     trains = _trains(rec)
     lo, hi = _span(trains)
+    force = _force_csv(args.force, trains) if args.force else None   # read and checked before the work
+    if force and not np.ptp(force[1]) > 0:
+        raise InputError("--force", f"{args.force}: a constant force (no range for the NRMSE)", "a varying force")
     if args.duration is not None:
         duration = args.duration
     elif rec.force.size:
@@ -279,18 +291,24 @@ def _cmd_predict_force(args) -> int:
     rf = _recruitment_force(args.recruitment_force, trains) if args.recruitment_force else None
     _warn_short(trains, args.recording)
     res, pool = predict_force(trains, params, duration, recruitment_force=rf)
+    recorded = recorded_force(res, *force) if force else None
     from .cli import _inputs
 
     inputs = _inputs(args.recording, args.muscle, "REC.mat")
-    if args.recruitment_force:
-        inputs["--recruitment-force"] = args.recruitment_force
+    inputs.update({k: v for k, v in (("--force", args.force), ("--recruitment-force", args.recruitment_force)) if v})
     pl = pool.placement
     res.to_csv(out, parameters=params, inputs=inputs,
                extra={"calibrated_subject": cal is not None, "n_decomposed_units": int(pool.used.size),
                       "n_reconstructed_units": int((~pool.decomposed).sum()), "duration_s": duration,
-                      "placement": pl.info()})
+                      "placement": pl.info()}
+               | ({"recorded_force_nrmse": recorded[2]} if recorded else {}))
     if plot:
-        res.plot(plot, title=f"force predicted from {Path(args.recording).name}")
+        fig = res.plot(None, title=f"force predicted from {Path(args.recording).name}")
+        if recorded is not None:
+            overlay_recorded(fig, *recorded)
+        from neuromech.result import finish_figure
+
+        finish_figure(fig, plot)
     _commit()
     if cal is None:
         print(f"{PROG}: warning: --muscle {args.muscle} is not a calibrated subject file (neuromech "
@@ -298,9 +316,28 @@ def _cmd_predict_force(args) -> int:
     for w in pl.warnings:
         print(f"{PROG}: warning: {w}", file=sys.stderr)
     print(f"{PROG}: predicted force from {pool.used.size} decomposed units + {int((~pool.decomposed).sum())} "
-          f"reconstructed ({pl.summary()}): peak {res.force_N.max():.1f} N, wall "
-          f"{res.info.get('wall_s', float('nan')):.2f} s -> {out}{_created()}", file=sys.stderr)
+          f"reconstructed ({pl.summary()}): peak {res.force_N.max():.1f} N"
+          + (f", NRMSE {100 * recorded[2]:.2f} % against {args.force} (eq 29: by its range)" if recorded else "")
+          + f", wall {res.info.get('wall_s', float('nan')):.2f} s -> {out}{_created()}", file=sys.stderr)
     return 0
+
+
+def recorded_force(res, ft, f) -> tuple[np.ndarray, np.ndarray, float]:
+    """The recorded force ``(ft, f)`` (``--force``, N) on the prediction's samples within its span,
+    and the prediction's NRMSE against it (eq 29: the RMS error over the recorded range)."""
+    from neuromech.metrics import nrmse
+
+    m = (res.time_s >= ft[0] - 1e-9) & (res.time_s <= ft[-1] + 1e-9)
+    t = res.time_s[m]
+    ref = np.interp(t, ft, f)
+    return t, ref, nrmse(ref, res.force_N[m])
+
+
+def overlay_recorded(fig, t, ref, e) -> None:
+    """The recorded force on the force axes of predict-force's figure, labelled with the NRMSE."""
+    ax = fig.axes[0]
+    ax.plot(t, ref, color="m", lw=1.4, alpha=0.8, label=f"recorded (prediction NRMSE {100 * e:.1f} %)")
+    ax.legend(fontsize=7, ncol=3, loc="best")
 
 
 def register_predict_force(subparsers) -> None:
@@ -319,6 +356,8 @@ def register_predict_force(subparsers) -> None:
                    help="time_s,force_N of this contraction (the calibration's scale), read only at each "
                         "decomposed unit's first and last discharge: its recruitment and derecruitment "
                         "thresholds place the pool (default: spikes only)")
+    s.add_argument("--force", metavar="FORCE.csv", help="recorded force to compare with, time_s,force_N (N): its "
+                   "NRMSE printed and its curve on --plot (never used for the prediction)")
     s.set_defaults(func=_cmd_predict_force)
 
 
@@ -347,7 +386,7 @@ def _cmd_validate_units(args) -> int:
         raise InputError("--window", f"starts at {w0:g} s", "0:T1 (the record from its start)")
     _check_pool(params, rec)   # as the other commands: the --muscle's pool holds every decomposed unit
     if args.force:
-        ft, f = _force_csv(args.force, _trains(rec))
+        ft, f = _force_csv(args.force, _trains(rec), column=args.column)
         end = float(ft[-1])
     else:
         ft, f = rec.time_s, rec.force
@@ -412,12 +451,15 @@ def loo_plot(loo, path, title: str | None = None):
 
     fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
     for ax, name, label in zip(axes, ("nrmse_percent", "r2", "onset_error_s"),
-                               ("nRMSE (%)", "r$^2$", "onset error (s)")):
+                               ("nRMSE (%)", "r$^2$ (1)", "onset error (s)")):
         v = loo.column(name)
-        ax.bar(np.arange(v.size) + 1, v, color="C0")
-        ax.axhline(np.nanmedian(v) if name != "r2" else np.nanmean(v), color="C3", lw=1)
+        ax.bar(np.arange(v.size) + 1, v, color="C0", label="one left-out unit")
+        unit = {"nrmse_percent": " %", "onset_error_s": " s"}.get(name, "")
+        for stat, f, ls in (("mean", np.nanmean, "-"), ("median", np.nanmedian, "--")):
+            ax.axhline(f(v), color="C3", lw=1, ls=ls, label=f"{stat} over the units: {f(v):.3g}{unit}")
         ax.set_xlabel("unit (file order)")
         ax.set_ylabel(label)
+        ax.legend(fontsize=7)
     fig.suptitle(title or "leave-one-out")
     return finish_figure(fig, path)
 
@@ -432,6 +474,7 @@ def register_validate_units(subparsers) -> None:
     s.add_argument("-o", "--output", required=True, metavar="loo.csv")
     s.add_argument("--spikes", required=True, metavar="loo_spikes.csv", help="predicted trains: unit,time_s")
     s.add_argument("--force", metavar="FORCE.csv", help="time_s,force_N instead of the .mat's ref_signal")
+    s.add_argument("--column", metavar="NAME", help="the force column of FORCE.csv (default: force_N)")
     s.add_argument("--unit", choices=("N", "mvc_percent", "arbitrary"), help="unit of the force (not needed)")
     s.add_argument("--plateau-percent", type=float, help="nominal plateau, %% MVC (not needed)")
     s.add_argument("--window", metavar="T0:T1", help="use the record up to T1, s, e.g. 0:36 for GM_30 (default: the whole record)")

@@ -11,6 +11,7 @@ is set with margin above that (or, for the real data, at the issue's published C
 """
 from __future__ import annotations
 
+import json
 
 import numpy as np
 import pytest
@@ -474,7 +475,27 @@ def test_force_csv_without_force_N(tmp_path, capsys, truth, files, command):
     if command == "validate-units":
         argv += ["--spikes", spikes]
     msg = assert_user_error(capsys, [out, spikes], *argv)
-    assert "force_N" in msg
+    assert "force_N" in msg and "--column" in msg
+
+
+def test_calibrate_subject_reads_the_force_column_named_by_column(tmp_path, capsys, truth, files):
+    """--column picks FORCE.csv's force: the true force under another name beside a force_N twice
+    as large gives the truth's F_max (force_N would give about twice it)."""
+    t, f = truth.result.time_s, truth.result.force_N
+    csv = tmp_path / "f.csv"
+    with open(csv, "w") as fh:
+        fh.write("time_s,force_N,load_cell_N\n")
+        for a, b in zip(t, f):
+            fh.write(f"{a:.6f},{2 * b:.6f},{b:.6f}\n")
+    subj = tmp_path / "subject.toml"
+    code, _, err = run(capsys, "calibrate-subject", files["mat"], "--force", csv, "--column", "load_cell_N",
+                       "--muscle", param_file(tmp_path / "tibialis100.toml"), "-o", subj, "--quiet")
+    assert code == 0, err
+    F = tomllib.loads(subj.read_text())["parameters"]["mechanics"]["F_max_N"]
+    assert F == pytest.approx(F_MAX_TRUE, rel=0.15)
+    msg = assert_user_error(capsys, [tmp_path / "o.toml"], "calibrate-subject", files["mat"], "--force", csv,
+                            "--column", "nothing", "--muscle", files["cfg"], "-o", tmp_path / "o.toml")
+    assert "'nothing'" in msg and "load_cell_N" in msg
 
 
 @pytest.mark.parametrize("command", ["calibrate-subject", "validate-units"])
@@ -612,6 +633,46 @@ def test_subject_file_loads_as_muscle_for_predict_force(calibrated, files, truth
     f_true = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
     # measured 1.3 % (the fit's own contraction: a check that the file carries the fit)
     assert metrics.nrmse(f_true, data[:, 1]) < 0.05
+
+
+def test_predict_force_compares_with_a_recorded_force(calibrated, files, truth, tmp_path, capsys):
+    """--force: the prediction's NRMSE against the recorded force, printed and in the sidecar (eq 29
+    recomputed here from the written CSV), the recorded curve on the figure; never an input."""
+    code, subj = calibrated
+    out, fig, plain = tmp_path / "pf.csv", tmp_path / "pf.png", tmp_path / "plain.csv"
+    code, _, err = run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", out, "--plot", fig,
+                       "--force", files["force"])
+    assert code == 0, err
+    _, data = read_csv(out)
+    ref = np.interp(data[:, 0], truth.result.time_s, truth.result.force_N)
+    e = np.sqrt(np.mean((data[:, 1] - ref) ** 2)) / np.ptp(ref)
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["recorded_force_nrmse"] == pytest.approx(e, rel=1e-3, abs=1e-4)
+    assert f"NRMSE {100 * e:.2f} % against" in err and fig.stat().st_size > 1000
+    assert run(capsys, "predict-force", files["mat"], "--muscle", subj, "-o", plain)[0] == 0
+    assert read_csv(plain)[1].tolist() == data.tolist()           # the force changes nothing predicted
+    flat = save_force(tmp_path / "flat.csv", truth.result.time_s, 0 * truth.result.force_N + 3.0)
+    msg = assert_user_error(capsys, [tmp_path / "o.csv"], "predict-force", files["mat"], "--muscle", subj,
+                            "-o", tmp_path / "o.csv", "--force", flat)
+    assert "--force" in msg and "constant" in msg
+
+
+def test_predict_force_figure_draws_the_recorded_force(truth):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from estimation.subject_cli import overlay_recorded
+
+    res = truth.result
+    fig = res.plot(None)
+    overlay_recorded(fig, res.time_s, 0.9 * res.force_N, 0.0123)
+    line = fig.axes[0].lines[-1]
+    assert line.get_label() == "recorded (prediction NRMSE 1.2 %)"
+    np.testing.assert_allclose(line.get_ydata(), 0.9 * res.force_N)
+    assert "recorded (prediction NRMSE 1.2 %)" in [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    plt.close(fig)
 
 
 def test_subject_file_calibrated_from_the_preset_name(files, truth, tmp_path, capsys):
