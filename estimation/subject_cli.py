@@ -64,6 +64,9 @@ def _force_csv(path: str, trains, option: str = "--force"):
     from neuromech.loaders import read_force_csv
 
     t, f, name = read_force_csv(path, column="force_N")
+    from neuromech.limits import check_record_span
+
+    check_record_span(option, float(t[-1]), f"{path}: the force's last sample")
     lo, hi = _span(trains)
     if t[0] > lo + 1e-9 or t[-1] < hi - 1e-9:
         raise InputError(option, f"{path}: the force covers {t[0]:g}..{t[-1]:g} s, not the recording's "
@@ -116,6 +119,10 @@ def _cmd_calibrate_subject(args) -> int:
     ft, f = check_force(ft, f, args.force)
     duration = float(ft[-1])
     _check_pool(params, rec)
+    from neuromech.limits import check_calibration, check_prediction
+
+    check_prediction("--force", trains, params, duration)
+    check_calibration("--force", trains, params, duration)
     _warn_short(trains, args.recording)
     try:
         from .progress import Progress
@@ -209,21 +216,16 @@ def _cmd_predict_force(args) -> int:
     rec = _recording(args)
     trains = _trains(rec)
     lo, hi = _span(trains)
-    if args.duration is not None:
-        duration = args.duration
-    elif rec.force.size:
-        duration = rec.duration_s
-    else:   # no ref_signal: as a spike CSV, the run ends SPIKE_CSV_TAIL_S after the last discharge
-        from neuromech.config import SPIKE_CSV_TAIL_S
+    from neuromech.limits import check_prediction
 
-        duration = hi + SPIKE_CSV_TAIL_S
-    if not (np.isfinite(duration) and duration > 0):
-        raise InputError("--duration", f"{duration!r}", "> 0 s")
-    if hi >= duration:
-        raise InputError("--duration", f"{duration:g} s ends before the last discharge at {hi:g} s",
-                         f"> {hi:g} s")
+    from .subject_checks import prediction_duration, warn_changed_inputs
+
+    # no ref_signal: as a spike CSV, the run ends SPIKE_CSV_TAIL_S after the last discharge
+    duration = prediction_duration(args.duration, rec, hi, args.recording)
     _check_pool(params, rec)
+    check_prediction("--duration" if args.duration is not None else args.recording, trains, params, duration)
     _warn_short(trains, args.recording)
+    warn_changed_inputs(cal, args.muscle)
     res, pool = predict_force(trains, params, duration)
     from .cli import _inputs
 
@@ -270,7 +272,7 @@ def _cmd_validate_units(args) -> int:
     _distinct({"-o": out, "--spikes": spikes_out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
     if args.plateau_percent is not None and not (np.isfinite(args.plateau_percent) and 0 < args.plateau_percent <= 100):
         raise InputError("--plateau-percent", f"{args.plateau_percent!r}", "(0, 100] % MVC")
-    _check_subject(args.muscle)
+    cal = _check_subject(args.muscle)
     params, _ = _load_muscle(args.muscle)   # checked: the same --muscle as the other commands
     rec = _recording(args, need_force=not args.force)
     w0, w1 = _parse_window(args.window)
@@ -286,7 +288,13 @@ def _cmd_validate_units(args) -> int:
     if not (t1 > 0 and t1 <= end + 1e-9):
         raise InputError("--window", f"ends at {t1:g} s", f"(0, {end:g}] s (the force's span)")
     trains = _trains(rec, t1)
+    from neuromech.limits import check_leave_one_out
+
+    from .subject_checks import warn_changed_inputs
+
+    check_leave_one_out("--window" if w1 is not None else args.recording, trains, t1)
     _warn_short(trains, args.recording, need=3)
+    warn_changed_inputs(cal, args.muscle)
     from neuromech.reconstruction import reconstruction_settings
     st = reconstruction_settings(params)   # the drive and hysteresis options shape the predicted trains too
     loo = leave_one_out(trains, ft, f, t1, field_name=args.recording, hysteresis=st["hysteresis"],

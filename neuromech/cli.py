@@ -281,6 +281,8 @@ def _cmd_simulate(args) -> int:
     if args.force and args.solver is None and cfg.simulation.solver == "kernel":
         raise InputError("--force", "lifts the CasADi solvers' size limit; the kernel has none",
                          "with --solver " + "|".join(SOLVERS[1:]) + " (or simulation.solver)")
+    if emg is not None:   # its size from the config's trains, before the run
+        _check_run_emgfile(cfg)
     result = cfg.run(args.model, args.solver, {"force": True} if args.force else None)
     wall = time.perf_counter() - t0
 
@@ -321,6 +323,17 @@ def _cmd_simulate(args) -> int:
 
 #: Sampling frequency of an emgfile written from a run without a recording (HD-sEMG's usual), Hz.
 EMGFILE_FSAMP_HZ = 2048.0
+
+
+def _check_run_emgfile(cfg) -> None:
+    """The emgfile of ``cfg``'s run fits :func:`neuromech.limits.check_emgfile_size` (samples at its
+    fsamp x units that discharge)."""
+    from .limits import check_emgfile_size
+
+    _, spikes = cfg.build()
+    fs = cfg.recording.fsamp_Hz if cfg.recording is not None else EMGFILE_FSAMP_HZ
+    units = int((spikes.counts() > 0).sum())
+    check_emgfile_size("--emgfile", round(float(cfg.simulation.duration_s) * fs), units)
 
 
 def _save_run_emgfile(path: Path, cfg, result) -> None:
@@ -498,14 +511,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.simplefilter("always", NeuromechWarning)
             warnings.showwarning = show
-            return args.func(args)
+            code = args.func(args)
+            sys.stdout.flush()   # here, not at exit: a reader that left is a BrokenPipeError caught below
+            return code
     except InputError as e:
         _error(str(e))
         return 2
     except (SolverError, FloatingPointError) as e:
         _error(f"{args.command} failed: {e}")
         return 1
-    except OSError as e:
+    except BrokenPipeError:  # `neuromech presets | head`: the reader left; nothing more to say
+        _quiet_stdout()
+        return 0
+    except OSError as e:   # after BrokenPipeError, one of its subclasses
         if e.errno not in DISK_FULL:
             raise
         _error(f"{args.command} failed: {disk_full_message(e)}; nothing was written under that name")
@@ -513,12 +531,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         _error("interrupted")
         return 130
-    except BrokenPipeError:  # `neuromech presets | head`: the reader left; nothing more to say
-        try:
-            sys.stdout = open(os.devnull, "w")
-        except OSError:
-            pass
-        return 0
+
+
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null: what is still buffered for the pipe whose reader left would
+    raise BrokenPipeError again when Python flushes it at exit."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):   # not a file (redirected in-process)
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, fd)
+        os.close(null)
+    except OSError:
+        pass
 
 
 if __name__ == "__main__":  # python -m neuromech.cli

@@ -544,6 +544,12 @@ class SimulationConfig:
             from .reconstruction import reconstruct_pool, recording_trains
 
             duration = self.simulation.duration_s or rec.duration_s
+            if duration > 0:   # the run's grid and the pool's size, before the pool is built
+                from .limits import check_pool
+
+                _check_grid(replace(self.simulation, duration_s=duration))
+                check_pool("simulation.duration_s" if self.simulation.duration_s else "input.path",
+                           recording_trains(rec), self.params, duration, n_units=muscle.n_units)
             pool = reconstruct_pool(recording_trains(rec), muscle, self.params, duration, field_name="input.path")
             for w in pool.warnings:
                 print(f"neuromech: warning: {w}", file=sys.stderr)

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import gzip
 import json
-import math
 import os
+import zlib
 from typing import Sequence
 
 import numpy as np
@@ -95,56 +95,130 @@ def load_recording(path: str | os.PathLike, n_units: int | None = None,
     return recording_from_pulses(p, [np.sort(a) + 1.0 for a in pulses0], fs, force, n_units, unit_order)
 
 
+_DOC = "the emgfile"
+
+
+def _reject_constant(name: str):
+    raise InputError("emgfile", f"{name} in the JSON", "finite numbers")
+
+
+def _loads(p: str, text, what: str):
+    """``json.loads`` of ``text`` (str or bytes), one-line InputErrors: NaN/Infinity are refused
+    (the JSON standard has no such number), nesting deeper than Python's JSON reader allows too."""
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except InputError as e:
+        raise InputError(p, f"{what}: {str(e).split(': ', 1)[1]}") from None
+    except RecursionError:
+        raise InputError(p, f"{what} is nested too deep", f"at most {MAX_JSON_DEPTH} levels "
+                         "(an emgfile's tables nest 3)") from None
+    except (UnicodeDecodeError, ValueError):   # json.JSONDecodeError, and ints past 4300 digits
+        if what == _DOC:
+            raise InputError(p, "not JSON (an openhdemg emgfile is gzip-compressed JSON)") from None
+        raise InputError(p, f"{what} is not valid JSON") from None
+
+
+#: Nesting an emgfile's values need (a split table's rows: 3 levels); deeper input is refused as
+#: not a table or list of numbers (JSON nested past Python's recursion limit, ~1000, as too deep).
+MAX_JSON_DEPTH = 3
+
+
 def _field(p: str, data: dict, key: str):
     try:
         v = data[key]
-        return json.loads(v) if isinstance(v, str) else v
     except KeyError:
         raise InputError(p, f"missing key {key!r}", "an openhdemg emgfile (save_json_emgfile)") from None
-    except ValueError:
-        raise InputError(p, f"{key} is not valid JSON") from None
+    return _loads(p, v, key) if isinstance(v, str) else v
+
+
+def _read_capped(p: str) -> bytes:
+    """The file's bytes, gunzipped if gzip, refused past :data:`neuromech.limits.MAX_EMGFILE_BYTES`
+    while they are read (a small gzip can expand a thousandfold)."""
+    from .limits import MAX_EMGFILE_BYTES as cap
+
+    too_big = InputError(p, f"more than {cap / 2**20:g} MiB of JSON (decompressed)",
+                         f"an emgfile of at most {cap / 2**20:g} MiB")
+    with open(p, "rb") as f:
+        head = f.read(2)
+        f.seek(0)
+        if head != b"\x1f\x8b":
+            if os.fstat(f.fileno()).st_size > cap:
+                raise too_big
+            return f.read()
+        chunks, total = [], 0
+        d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+        buf = f.read(1 << 20)
+        while buf:
+            out = d.decompress(buf, cap + 1 - total)
+            total += len(out)
+            if total > cap:
+                raise too_big
+            chunks.append(out)
+            if d.eof:   # a gzip of several members (gzip.decompress reads them all)
+                rest = d.unused_data
+                d = zlib.decompressobj(16 + zlib.MAX_WBITS)
+                buf = rest or f.read(1 << 20)
+                if not buf:
+                    return b"".join(chunks)
+                continue
+            buf = d.unconsumed_tail or f.read(1 << 20)
+        if not d.eof:
+            raise EOFError("truncated gzip")
+        return b"".join(chunks)
+
+
+def _numbers(p: str, what: str, seq, allowed: str) -> np.ndarray:
+    """``seq`` (a list, or one value) as a float array: only JSON numbers, finite, and integers no
+    longer than float's exact range (a 400-digit integer is not an index)."""
+    items = seq if isinstance(seq, list) else [seq]
+    kinds = {type(x) for x in items}
+    if not kinds <= {int, float}:
+        bad = next(x for x in items if type(x) not in (int, float))
+        shown = {list: "[...]", dict: "{...}"}.get(type(bad)) or json.dumps(bad)[:24]   # no deep recursion
+        raise InputError(p, f"{what} holds {shown}, not a number", allowed)
+    if int in kinds:
+        big = next((x for x in items if type(x) is int and abs(x) > 2 ** 53), None)
+        if big is not None:
+            raise InputError(p, f"{what} holds an integer of {len(str(abs(big)))} digits", allowed)
+    a = np.asarray(items, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise InputError(p, f"{what} holds a number past float's range", allowed)
+    return a
 
 
 def read_emgfile(path: str | os.PathLike) -> tuple[float, list[np.ndarray], np.ndarray]:
     """(FSAMP in Hz, each unit's discharge sample indices counted from 0, the reference signal)
-    from an openhdemg JSON emgfile (gzip-compressed, as ``save_json_emgfile`` writes, or plain)."""
+    from an openhdemg JSON emgfile (gzip-compressed, as ``save_json_emgfile`` writes, or plain).
+    Refused before use: more than :data:`neuromech.limits.MAX_EMGFILE_BYTES` decompressed, JSON
+    nested deeper than Python's reader allows, NaN/Infinity, integers past 2^53, values that are
+    not lists of numbers; the sampling rate and the times are checked as every recording's
+    (:func:`neuromech.loaders.recording_from_pulses`)."""
+    from .limits import check_fsamp
+
     p = _check_file(path)
     try:
-        with open(p, "rb") as f:
-            raw = f.read()
-        text = gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw
-        data = json.loads(text.decode("utf-8"))
-    except (OSError, EOFError, gzip.BadGzipFile) as e:
+        raw = _read_capped(p)
+    except (OSError, EOFError, zlib.error) as e:
         raise InputError(p, f"not a readable emgfile ({type(e).__name__})") from None
-    except (UnicodeDecodeError, ValueError):
-        raise InputError(p, "not JSON (an openhdemg emgfile is gzip-compressed JSON)") from None
+    data = _loads(p, raw, _DOC)
     if not isinstance(data, dict):
         raise InputError(p, "not an openhdemg emgfile (a JSON object)")
-    try:
-        fs = float(_field(p, data, "FSAMP"))
-    except (TypeError, ValueError):
-        raise InputError(p, "FSAMP is not a number") from None
-    if not math.isfinite(fs) or not 0 < fs <= 1e6:
-        raise InputError(p, f"FSAMP = {fs:g} Hz", "(0, 1e6] Hz (HD-sEMG: ~2048 Hz)")
+    fsv = _field(p, data, "FSAMP")
+    if isinstance(fsv, bool) or not isinstance(fsv, (int, float)):
+        raise InputError(p, "FSAMP is not a number")
+    fs = check_fsamp(p, fsv, "FSAMP")
     mp = _field(p, data, "MUPULSES")
     if not isinstance(mp, list):
         raise InputError(p, "MUPULSES is not a list of discharge lists")
-    pulses = []
-    for j, e in enumerate(mp):
-        try:
-            pulses.append(np.asarray(e if isinstance(e, list) else [e], dtype=float).ravel())
-        except (TypeError, ValueError):
-            raise InputError(p, f"MUPULSES entry {j + 1} is not numeric") from None
+    pulses = [_numbers(p, f"MUPULSES entry {j + 1}", e, "sample indices, integers >= 0") for j, e in enumerate(mp)]
     if not pulses:
         raise InputError(p, "MUPULSES holds no unit", ">= 1 unit")
     ref = _field(p, data, "REF_SIGNAL") if "REF_SIGNAL" in data else {"data": []}
-    try:
-        rows = ref.get("data", []) if isinstance(ref, dict) else []
-        force = np.asarray([r[0] if isinstance(r, list) else r for r in rows], dtype=float)
-    except (TypeError, ValueError, IndexError):
-        raise InputError(p, "REF_SIGNAL is not a numeric table") from None
-    if force.size and not np.all(np.isfinite(force)):
-        raise InputError(p, "REF_SIGNAL holds NaN or infinite samples", "finite numbers")
+    rows = ref.get("data", []) if isinstance(ref, dict) else []
+    if not isinstance(rows, list):
+        raise InputError(p, "REF_SIGNAL is not a numeric table")
+    force = _numbers(p, "REF_SIGNAL", [r[0] if isinstance(r, list) and r else r for r in rows],
+                     "a table of finite numbers")
     return fs, pulses, force
 
 
@@ -214,14 +288,15 @@ def save_emgfile(path: str | os.PathLike, spikes: SpikeTrains, fsamp_Hz: float, 
     """
     from .result import atomic_write
 
-    if not (isinstance(fsamp_Hz, (int, float)) and math.isfinite(fsamp_Hz) and 0 < fsamp_Hz <= 1e6):
-        raise InputError("fsamp_Hz", f"{fsamp_Hz!r}", "(0, 1e6] Hz")
-    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
-        raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
+    from .limits import check_duration, check_emgfile_size, check_fsamp
+
+    check_fsamp("fsamp_Hz", fsamp_Hz)   # what read_emgfile accepts
+    check_duration("duration_s", duration_s)
     n = int(round(duration_s * fsamp_Hz))
     sel = [i for i in range(spikes.n_units) if spikes.unit(i).size] if units is None else [int(u) for u in units]
     if not sel:
         raise InputError("spikes", "no unit discharges", ">= 1 discharge")
+    check_emgfile_size("duration_s", n, len(sel))
     pulses, by_row = [], {}
     for c, i in enumerate(sel):
         k = np.unique(np.round(spikes.unit(i) * fsamp_Hz).astype(np.int64))

@@ -251,8 +251,9 @@ def load_decomposed_mat(path: str | os.PathLike, n_units: int | None = None,
         fs = float(np.asarray(_unwrap(data["fsamp"]), dtype=float).ravel()[0])
     except (TypeError, ValueError, IndexError):
         raise InputError(p, "fsamp is not a number") from None
-    if not math.isfinite(fs) or not 0 < fs <= 1e6:
-        raise InputError(p, f"fsamp = {fs:g} Hz", "(0, 1e6] Hz (HD-sEMG: ~2048 Hz)")
+    from .limits import check_fsamp
+
+    fs = check_fsamp(p, fs)
     try:
         force = np.asarray(_unwrap(data["ref_signal"]) if "ref_signal" in data else np.empty(0), dtype=float)
     except (TypeError, ValueError):
@@ -270,7 +271,15 @@ def recording_from_pulses(p: str, pulses: list[np.ndarray], fs: float, force: np
     """A :class:`DecomposedRecording` from every unit's discharge sample indices counted from 1
     (sorted float arrays), the sampling frequency (Hz) and the force samples: the part every
     recording format shares (placement of the units: :func:`load_decomposed_mat`)."""
+    from .limits import check_fsamp, check_record_span
+
+    fs = check_fsamp(p, fs)
     m = len(pulses)
+    # times far past any recording (an index of 1e12, a rate typed as a period) would size every
+    # grid built on them: refused here, from the file alone
+    last = max((float(np.max(a)) for a in pulses if np.asarray(a).size), default=1.0)
+    check_record_span(p, (last - 1.0) / fs, "the last discharge")
+    check_record_span(p, np.asarray(force).size / fs, "the end of ref_signal")
     n = m if n_units is None else _check_n_units(n_units)
     if n < m:
         raise InputError("n_units", f"{n} < {m} decomposed units", f">= {m}")

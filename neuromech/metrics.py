@@ -158,7 +158,11 @@ def hann_smooth(values, dt_s: float, window_s: float = HANN_WINDOW_S) -> np.ndar
     n = max(3, int(round(window_s / dt_s)) | 1)      # odd: centred on each sample
     w = np.hanning(n + 2)[1:-1]                        # no zero end weights
     w /= w.sum()
-    return np.convolve(np.asarray(values, dtype=float), w, mode="same")
+    v = np.asarray(values, dtype=float)
+    if v.size >= n:
+        return np.convolve(v, w, mode="same")
+    # a record shorter than the window: numpy's "same" has the length of the longer input
+    return np.convolve(v, w, mode="full")[(n - 1) // 2:(n - 1) // 2 + v.size]
 
 
 def smoothed_rate(times_s, time_s, window_s: float = HANN_WINDOW_S) -> np.ndarray:

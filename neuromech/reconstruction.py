@@ -614,6 +614,9 @@ def reconstruct_pool(trains: Sequence[np.ndarray], muscle: Muscle, params: Param
     ``duration_s``: the record's length (s)."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
+    from .limits import check_pool
+
+    check_pool(field_name, trains, params, duration_s, n_units=muscle.n_units)   # sizes, before any work
     used_trains, used, warn = _usable(trains, field_name)
     n = muscle.n_units
     if len(trains) > n:
@@ -729,8 +732,10 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     ``[reconstruction] drive_roughness_s4_per_Hz2``; ``onset_transient``: unit j's train carries
     the others' onset transient, as ``[reconstruction] onset_transient``.
     """
+    from .limits import check_leave_one_out
     from .metrics import discharge_rate_grid, unit_match, RATE_GRID_DT_S
 
+    check_leave_one_out(field_name, trains, duration_s)   # m^2 x record work, before any
     used_trains, used, warn = _usable(trains, field_name)
     if used.size < 3:
         raise InputError(field_name, f"{used.size} unit(s) with >= {MIN_DISCHARGES} discharges",
@@ -787,7 +792,10 @@ def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: 
     Returns ``(Result, PoolReconstruction)``; the result's columns are those of ``simulate``."""
     from .simulate import check_stability, simulate
 
+    from .simulate import check_times
+
     dt = float(params["simulation"]["dt_s"]) if dt_s is None else float(dt_s)
+    check_times(duration_s, dt, output_dt_s)   # the forward run's grid, before the pool is built
     muscle = Muscle.from_parameters(params)
     check_stability(params, muscle, dt)
     pool = reconstruct_pool(trains, muscle, params, duration_s, field_name=field_name)

@@ -216,6 +216,9 @@ def build_loop(raw: dict, base_dir: str | os.PathLike = ".", warn=None):
         raise InputError("plant.parameters.anatomy", f"{plant_muscle.n_units} units against the model's {muscle.n_units}",
                          "the same anatomy (only the physiology differs)")
     settings = _settings(sec, duration)
+    from .checks import check_controller_size
+
+    check_controller_size(settings, muscle)   # the NLPs' size, before they are built
     tspec = expect_table("target", raw.get("target", {}))
     if not tspec:
         raise InputError("target", "missing", "a [target] table (shape = ...)")
