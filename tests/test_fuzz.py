@@ -3,7 +3,8 @@
 Generated configs and arguments (wrong types, extremes, NaN/inf strings, deep nesting, huge arrays,
 unicode, missing and unknown keys, odd output paths, damaged input files) for ``simulate``,
 ``design-fes``, ``estimate-drive``, ``identify``, ``study`` and the real-data commands
-(``calibrate-subject``, ``predict-force``, ``validate-units``: damaged .mat recordings too), run in-process through
+(``calibrate-subject``, ``predict-force``, ``validate-units``: damaged .mat recordings, odd sampling
+rates and durations, hostile openhdemg emgfiles too: deep JSON, huge numbers, gzip bombs), run in-process through
 ``neuromech.cli.main`` on tiny muscles and short runs. The property:
 
 * exit 0, and every file written holds only finite numbers; or
@@ -13,7 +14,8 @@ unicode, missing and unknown keys, odd output paths, damaged input files) for ``
 * never an exception out of ``main()``, never a traceback.
 
 The Python API: the public functions either return (finite results) or raise an exception of
-:mod:`neuromech.errors`; never a NaN result, never another exception.
+:mod:`neuromech.errors`; never a NaN result, never another exception. The same for the emgfile
+reader and for the size checks made before the work (``neuromech.limits``, ``ocp.checks``).
 
 The default profile (``derandomize``: the same examples every run, ~20-30 s in all) runs in the
 default suite; ``pytest -m slow tests/test_fuzz.py`` runs the long profile (random, 10x the examples).
@@ -22,7 +24,9 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import gzip
 import io
+import json
 import math
 import os
 import tempfile
@@ -466,13 +470,24 @@ def mat_bytes(kind: str) -> bytes:
         data["ref_signal"] = np.zeros((3, 100))
     elif kind == "empty":
         data["MUPulses"] = np.empty((1, 0), dtype=object)
+    elif kind.startswith("fsamp="):      # odd but once-allowed rates: the same indices, other times
+        data["fsamp"] = np.array([[float(kind[6:])]])
+    elif kind == "lone_pulse":           # one unit's discharge at index 1e12 (4.9e8 s)
+        mp2 = np.empty((1, 5), dtype=object)
+        mp2[0, :4] = mp[0, :]
+        mp2[0, 4] = np.array([[1e12]])
+        data["MUPulses"] = mp2
+        data.pop("ref_signal")
+    elif kind == "short_ref":            # the force ends before the last discharge
+        data["ref_signal"] = data["ref_signal"][:, :int(0.5 * FS)]
     buf = io.BytesIO()
     scipy.io.savemat(buf, data)
     return buf.getvalue()
 
 
 MAT_KINDS = ["no_pulses", "no_fsamp", "no_ref", "nan_pulse", "fraction", "short_units", "fsamp_huge",
-             "fsamp_nan", "ref_2d", "empty"]
+             "fsamp_nan", "ref_2d", "empty", "fsamp=1e6", "fsamp=3e5", "fsamp=100", "fsamp=1e-9", "fsamp=4096",
+             "fsamp=1000", "lone_pulse", "short_ref"]
 # the kind, not the bytes (a failing example's report stays readable); "garbage:..." is raw bytes
 mats = st.integers(0, 9).flatmap(
     lambda n: st.just("ok") if n < 5 else st.one_of(st.sampled_from(MAT_KINDS),
@@ -503,15 +518,112 @@ SMALL_POOL_PATHS = ["preset", "parameters", "parameters.anatomy.n_units", "param
                     "calibration", "calibration.base_preset"]
 
 
-@profile(20)
+DURATIONS = ["1.5", "3", "0.5", "5000", "5000.01", "6000", "2e4", "1e7", "1e300", "1e-300", "-1", "nan"]
+durations = st.integers(0, 9).flatmap(lambda n: st.just([]) if n < 5 else st.sampled_from(DURATIONS).map(
+    lambda v: ["--duration", v]))
+
+
+@profile(24)
 @given(rec=mats, muscle=config_text(SMALL_POOL, SMALL_POOL_PATHS), out=out_names,
-       opts=options(["--duration", "--plot"]))
-def test_fuzz_predict_force(rec, muscle, out, opts):
+       opts=options(["--duration", "--plot"]), duration=durations)
+def test_fuzz_predict_force(rec, muscle, out, opts, duration):
     with workdir() as d:
         write_input(d / "r.mat", mat_content(rec))
         write_input(d / "c.toml", muscle)
-        argv = ["predict-force", "r.mat", "--muscle", "c.toml", "-o", out] + [a for o in opts for a in o]
+        argv = ["predict-force", "r.mat", "--muscle", "c.toml", "-o", out] + [a for o in opts for a in o] + duration
         check(argv, d, listing(d))
+
+
+# ----------------------------------------------------------------------------- emgfile JSON (openhdemg)
+
+def _emg_pulses() -> list:
+    return [np.round(np.arange(0.1 + 0.05 * j, 0.9, 1.0 / (12 + 2 * j)) * FS).astype(int).tolist() for j in range(4)]
+
+
+def _split(rows) -> str:
+    return json.dumps({"columns": [0], "index": list(range(len(rows))), "data": rows})
+
+
+def _deep(n: int, inner: str = "") -> str:
+    return "[" * n + inner + "]" * n
+
+
+#: Values of the emgfile's keys, as the JSON text openhdemg stores under each: odd, hostile, or fine
+FSAMP_TEXTS = ["2048.0", "2048", "1000", "100000", "1e6", "100", "1e-9", "0", "-2048", "NaN", "Infinity", "1e400",
+               "9" * 400, "9" * 5000, "[2048]", "true", '"2048"', "{}", _deep(5000), ""]
+MUPULSES_TEXTS = ["[[1, 2, 3]]", "[]", "[[]]", "[[true, 200, 400]]", "[[1.5, 300, 600]]", "[[-1, 300, 600]]",
+                  "[[1, 300, 1e400]]", "[[1, 300, NaN]]", "[[1, 300, " + "9" * 400 + "]]", "[[1, 1000000000000]]",
+                  '[["1", "2"]]', "[[[1, 2]]]", "[{}]", _deep(900), _deep(5000), "[" * 3000, "7"]
+REF_TEXTS = [_split([[0.0], [1.0]]), _split([[1.0], ["x"]]), _split([[1.0], [None]]), '{"data": [[1.0], [Infinity]]}',
+             '{"data": [[' + "9" * 400 + "]]}", '{"data": ' + _deep(5000) + "}", '{"data": "x"}', "[]", '"x"',
+             '{"data": [[]]}', '{"data": [[1e400]]}']
+
+
+def emgfile_bytes(fs, mp, ref, top, pad, zipped) -> bytes:
+    """An emgfile (openhdemg's JSON of JSON texts), its keys set from the lists above; ``top``:
+    the document replaced by a hostile one; ``pad``: bytes of padding (a bomb once gzipped)."""
+    if top is not None:
+        text = {"deep": _deep(100_000), "list": "[1, 2]", "nan": "NaN", "int": "9" * 400, "cut": '{"FSAMP": "20',
+                "bytes": "\udcff"}[top]
+    else:
+        doc = {"SOURCE": '"CUSTOMCSV"', "FSAMP": fs, "MUPULSES": mp, "REF_SIGNAL": ref,
+               "EMG_LENGTH": str(int(FS))}
+        if pad:
+            doc["EXTRAS"] = '"' + " " * pad + '"'
+        text = json.dumps(doc)
+    b = text.encode("utf-8", "surrogateescape")
+    return gzip.compress(b, 1) if zipped else b
+
+
+emgfiles = st.integers(0, 9).flatmap(lambda n: st.builds(
+    emgfile_bytes,
+    st.just("2048.0") if n < 4 else st.sampled_from(FSAMP_TEXTS),
+    st.just(json.dumps(_emg_pulses())) if n < 4 else st.one_of(st.sampled_from(MUPULSES_TEXTS),
+                                                                st.just(json.dumps(_emg_pulses()))),
+    st.just(_split([[float(v)] for v in np.linspace(0, 20, int(FS))])) if n < 5 else st.sampled_from(REF_TEXTS),
+    st.just(None) if n < 8 else st.sampled_from(["deep", "list", "nan", "int", "cut", "bytes"]),
+    st.sampled_from([0] * 6 + [1000, 300_000, 3_000_000]),
+    st.booleans()))
+
+
+@pytest.fixture
+def small_emgfile_cap(monkeypatch):
+    """A 256 KiB cap on a decompressed emgfile, so that a generated 3 MB padding is a bomb."""
+    from neuromech import limits
+
+    monkeypatch.setattr(limits, "MAX_EMGFILE_BYTES", 256 << 10)
+
+
+@profile(100)
+@given(content=emgfiles)
+def test_fuzz_emgfile_reader(small_emgfile_cap, content):
+    """``read_emgfile`` / ``load_recording`` of a generated emgfile: the recording, or one
+    InputError line; never another exception (RecursionError, OverflowError, MemoryError)."""
+    from neuromech.emgfile import load_recording
+
+    with tempfile.TemporaryDirectory(prefix="nmfuzz-") as t:
+        p = Path(t) / "r.json"
+        p.write_bytes(content)
+        try:
+            rec = load_recording(p, require_force=False)
+        except errors.InputError as e:
+            API_STATS["emgfile", "error"] += 1
+            assert "\n" not in str(e) and str(e).startswith(str(p)), str(e)
+            return
+        except Exception as e:   # the property: nothing but an InputError
+            raise AssertionError(f"{type(e).__name__}: {str(e)[:200]}") from e
+    API_STATS["emgfile", "ok"] += 1
+    assert np.all(np.isfinite(rec.spikes.times)) and np.all(np.isfinite(rec.force))
+    assert 1e3 <= rec.fsamp_Hz <= 1e5 and rec.spikes.last_time() <= 5000.0
+
+
+@profile(12)
+@given(content=emgfiles, muscle=st.just(toml_text(SMALL_POOL)), duration=durations)
+def test_fuzz_predict_force_emgfile(small_emgfile_cap, content, muscle, duration):
+    with workdir() as d:
+        write_input(d / "r.json", content)
+        write_input(d / "c.toml", muscle)
+        check(["predict-force", "r.json", "--muscle", "c.toml", "-o", "out.csv"] + duration, d, listing(d))
 
 
 @profile(20)
@@ -646,13 +758,73 @@ def test_fuzz_api(small, call, key, a, b, c, arr):
     finite_result(r)
 
 
+# ----------------------------------------------------------------------------- caps before the work
+
+@pytest.fixture(scope="module")
+def quadriceps():
+    p = nm.load_preset("quadriceps")
+    return p, nm.Muscle.from_parameters(p)
+
+
+cap_numbers = st.one_of(st.sampled_from([0.02, 0.1, 0.5, 1.0, 2.0, 4.0, 34.0, 600.0, 3600.0, 5000.0, 5000.5, 2e4, 1e7,
+                                         1e300, 0.0, -1.0, math.nan, math.inf]), st.floats(1e-3, 1e4))
+
+
+@profile(120)
+@given(call=st.sampled_from(["prediction", "pool", "loo", "controller", "emgfile_size"]),
+       duration=cap_numbers, n_units=st.sampled_from([20, 400, 3250, 100_000]), m=st.sampled_from([1, 3, 21, 150, 2000]),
+       horizon=cap_numbers, step=st.sampled_from([0.02, 0.1, 0.5]), window=cap_numbers,
+       groups=st.sampled_from([1, 40, 200, 1000, 100_000]))
+def test_fuzz_caps(quadriceps, call, duration, n_units, m, horizon, step, window, groups):
+    """The size checks made from the inputs alone (neuromech.limits, ocp.checks): pass, or one
+    InputError line; never another exception. What passes is within the documented caps."""
+    from neuromech import limits
+    from neuromech.simulate import MAX_STEPS
+    from ocp.checks import MAX_CONTROL_STEPS, check_controller_size
+
+    p = nm.load_preset("tibialis_caillet", {"anatomy.n_units": n_units}) if call in ("prediction", "pool") else None
+    trains = [np.arange(0.5 + 0.01 * j, 3.0, 0.08) for j in range(m)]
+    try:
+        if call == "prediction":
+            limits.check_prediction("x", trains, p, duration)
+        elif call == "pool":
+            limits.check_pool("x", trains, p, duration)
+        elif call == "loo":
+            limits.check_leave_one_out("x", trains, duration)
+        elif call == "controller":
+            import ocp
+
+            st_ = ocp.LoopSettings(duration_s=3600.0, horizon_s=horizon, step_s=step, window_s=window,
+                                   update_period_s=step, max_groups=groups)
+            st_.check()
+            check_controller_size(st_, quadriceps[1])
+        else:
+            limits.check_emgfile_size("x", duration * 2048.0, m)
+    except errors.InputError as e:
+        API_STATS["caps " + call, "error"] += 1
+        assert "\n" not in str(e) and str(e).startswith(("x: ", "controller.", "duration_s", "simulation.")), str(e)
+        return
+    except Exception as e:
+        raise AssertionError(f"{call}: {type(e).__name__}: {e}") from e
+    API_STATS["caps " + call, "ok"] += 1
+    if call == "prediction":
+        assert 0 < duration / 1e-4 <= MAX_STEPS and duration / 1e-3 <= 5e6
+    if call == "pool" and math.isfinite(duration) and duration > 0:
+        assert max(n_units - m, 0) * duration / 0.01 <= limits.MAX_POOL_GRID
+    if call == "loo" and math.isfinite(duration) and duration > 0:
+        assert m * m * duration / 0.01 <= limits.MAX_LOO_WORK
+    if call == "controller":
+        assert round(horizon / step) <= MAX_CONTROL_STEPS and round(window / step) <= MAX_CONTROL_STEPS
+
+
 # ----------------------------------------------------------------------------- long profile
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["test_fuzz_simulate", "test_fuzz_design_fes", "test_fuzz_estimate_drive",
                                   "test_fuzz_identify", "test_fuzz_study", "test_fuzz_api",
                                   "test_fuzz_predict_force", "test_fuzz_validate_units",
-                                  "test_fuzz_calibrate_subject"])
+                                  "test_fuzz_calibrate_subject", "test_fuzz_emgfile_reader",
+                                  "test_fuzz_predict_force_emgfile", "test_fuzz_caps"])
 def test_fuzz_long(name):
     """``pytest -m slow tests/test_fuzz.py``: the same properties, random, 10x the examples."""
     import subprocess
