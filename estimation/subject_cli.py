@@ -220,7 +220,6 @@ def _cmd_predict_force(args) -> int:
 
     from .subject_checks import prediction_duration, warn_changed_inputs
 
-    # no ref_signal: as a spike CSV, the run ends SPIKE_CSV_TAIL_S after the last discharge
     duration = prediction_duration(args.duration, rec, hi, args.recording)
     _check_pool(params, rec)
     check_prediction("--duration" if args.duration is not None else args.recording, trains, params, duration)

@@ -256,6 +256,9 @@ class ClosedLoop:
     def __init__(self, plant: Plant, muscle: Muscle, params: Parameters, target: Target, settings: LoopSettings,
                  response: StepResponse | None = None, warn=None):
         settings.check()
+        from .checks import check_controller_size
+
+        check_controller_size(settings, muscle)   # the NLPs' size, before they are built
         if target.scale != "N":
             raise InputError("target.scale", repr(target.scale), "N (scale the target before)")
         self.plant, self.settings, self.target = plant, settings, target
