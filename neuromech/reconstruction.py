@@ -687,6 +687,9 @@ def pool_drive(trains: Sequence[np.ndarray], muscle: Muscle, params: Parameters,
     items 1-2), from the decomposed trains alone."""
     if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
         raise InputError("duration_s", f"{duration_s!r}", "> 0 s")
+    from .limits import check_pool
+
+    check_pool(field_name, trains, params, duration_s, n_units=muscle.n_units)   # sizes, before any work
     used_trains, used, warn = _usable(trains, field_name)
     n = muscle.n_units
     if len(trains) > n:
@@ -828,8 +831,10 @@ def leave_one_out(trains: Sequence[np.ndarray], force_time_s: np.ndarray, force:
     ``[reconstruction] drive_roughness_s4_per_Hz2``; ``onset_transient``: unit j's train carries
     the others' onset transient, as ``[reconstruction] onset_transient``.
     """
+    from .limits import check_leave_one_out
     from .metrics import discharge_rate_grid, unit_match, RATE_GRID_DT_S
 
+    check_leave_one_out(field_name, trains, duration_s)   # m^2 x record work, before any
     used_trains, used, warn = _usable(trains, field_name)
     if used.size < 3:
         raise InputError(field_name, f"{used.size} unit(s) with >= {MIN_DISCHARGES} discharges",
@@ -893,10 +898,11 @@ def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: 
     columns are those of ``simulate``, its ``info["placement"]`` the placement found."""
     from .placement import place_pool
     from .plausible import check_discharge_rates
-    from .simulate import check_stability, simulate
+    from .simulate import check_stability, check_times, simulate
 
     check_discharge_rates(trains, field_name)
     dt = float(params["simulation"]["dt_s"]) if dt_s is None else float(dt_s)
+    check_times(duration_s, dt, output_dt_s)   # the forward run's grid, before the pool is built
     muscle = Muscle.from_parameters(params)
     check_stability(params, muscle, dt)
     pd = pool_drive(trains, muscle, params, duration_s, field_name=field_name)
