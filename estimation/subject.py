@@ -70,6 +70,8 @@ class SubjectCalibration:
     #: values measured rather than fitted (no interval): ``reconstruction.ramp_onset_s``, the
     #: contraction's onset on the calibration force (s), which the ramp-onset placement uses
     learned: dict = field(default_factory=dict)
+    #: their 95 % intervals (the onset: its line fit's standard error)
+    learned_intervals: dict = field(default_factory=dict)
 
     def summary(self) -> str:
         lines = [f"subject calibration: {self.message} (status {self.status}), fit NRMSE "
@@ -78,7 +80,8 @@ class SubjectCalibration:
             lo, hi = self.intervals[k]
             lines.append(f"  {k} = {self.estimates[k]:.6g}  (95 %: {lo:.4g} .. {hi:.4g})")
         for k, v in self.learned.items():
-            lines.append(f"  {k} = {v:.6g}  (measured on the calibration force)")
+            lo, hi = self.learned_intervals.get(k, (math.nan, math.nan))
+            lines.append(f"  {k} = {v:.6g}  (95 %: {lo:.4g} .. {hi:.4g}; measured on the calibration force)")
         return "\n".join(lines)
 
     def to_toml(self, path, base: str, base_kind: str = "preset", overrides: dict | None = None) -> None:
@@ -103,6 +106,8 @@ class SubjectCalibration:
                 f"n_evaluations = {self.n_evaluations}"]
         for k in self.estimates:
             out.append(f'"{k}.ci95" = {q(list(self.intervals[k]))}')
+        for k, ci in self.learned_intervals.items():
+            out.append(f'"{k}.ci95" = {q(list(ci))}')
         atomic_write_text(path, "\n".join(out) + "\n")
 
     def plot(self, path=None, title: str | None = None):
@@ -178,7 +183,7 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     """
     from scipy.optimize import least_squares
 
-    from neuromech.placement import MIN_RAMP_S, ramp_window, recorded_ramp_onset
+    from neuromech.placement import MIN_RAMP_S, ramp_window, ramp_zero_time, recorded_ramp_onset
     from neuromech.reconstruction import pool_drive
 
     ft, f = check_force(force_time_s, force_N)
@@ -199,9 +204,11 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     # predictions of docs/real-data.md moved by -3.0 .. +1.6 points, mean equal)
     pd = pool_drive(trains, nm.Muscle.from_parameters(params), params, duration_s)
     t1, tp = ramp_window(pd)
-    learned = {}
+    learned, learned_ci = {}, {}
     if st["placement"] != "anchor" and tp - t1 >= MIN_RAMP_S:
-        learned["reconstruction.ramp_onset_s"] = recorded_ramp_onset(pd, ft, f)
+        on = learned["reconstruction.ramp_onset_s"] = recorded_ramp_onset(pd, ft, f)
+        se = ramp_zero_time(ft, f, t1, tp)[1]
+        learned_ci = {"reconstruction.ramp_onset_s": (on - 1.96 * se, on + 1.96 * se)}
     fit_params = params.override({"reconstruction.placement": "anchor"})
     if "ramp_onset_s" in params.get("reconstruction", {}):    # a subject file recalibrated
         fit_params = _without(fit_params, "reconstruction.ramp_onset_s")
@@ -266,7 +273,8 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     nrmse = float(np.sqrt(np.mean(r ** 2)) / np.ptp(ref))
     _check_fit(sol, names, lo, hi, ints)
     return SubjectCalibration(params.override({**est, **learned}), est, ints, int(sol.status), str(sol.message), nrmse,
-                              n_eval[0], time.perf_counter() - t0, t, ref, fitted, learned=learned)
+                              n_eval[0], time.perf_counter() - t0, t, ref, fitted, learned=learned,
+                              learned_intervals=learned_ci)
 
 
 def _check_fit(sol, names, lo, hi, intervals) -> None:

@@ -41,3 +41,16 @@ def data_dir():
     if not DATA.is_dir():
         pytest.skip(f"data folder {DATA} absent")
     return DATA
+
+
+#: A 20-unit, 0.1 s stimulated fusion_M1 run: the smallest config the command-line tests simulate.
+SMALL_SIM_CONFIG = """
+preset = "fusion_M1"
+[parameters]
+anatomy = { n_units = 20 }
+[input]
+kind = "stimulation"
+trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
+[simulation]
+duration_s = 0.1
+"""

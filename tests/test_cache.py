@@ -11,18 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import SMALL_SIM_CONFIG
 from neuromech import cache
 
-SIM = """
-preset = "fusion_M1"
-[parameters]
-anatomy = { n_units = 20 }
-[input]
-kind = "stimulation"
-trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
-[simulation]
-duration_s = 0.1
-"""
+SIM = SMALL_SIM_CONFIG
 
 
 def simulate(tmp_path: Path, cache_dir: Path, out: Path) -> subprocess.CompletedProcess:

@@ -478,7 +478,7 @@ def test_presets_keys(capsys):
     code, out, _ = run(capsys, "presets", "--keys")
     assert code == 0
     line = next(l for l in out.splitlines() if l.startswith("mechanics.F_max_N "))
-    assert "(0, 20000]" in line and "maximal muscle force" in line
+    assert "(0, 20000]" in line and "sum of the units' maximal forces" in line and "not the maximal voluntary" in line
     assert "anatomy.type_fractions.S" in out and "anatomy.submuscles[].n_units" in out
 
 

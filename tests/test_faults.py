@@ -17,20 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import SMALL_SIM_CONFIG
 from neuromech import cli, result
 from neuromech.errors import InputError, SolverError
 from neuromech.plausible import MAX_RATE_HZ, check_contraction, check_discharge_rates
 
 FS = 2048.0
-SIM = """preset = "fusion_M1"
-[parameters]
-anatomy = { n_units = 20 }
-[input]
-kind = "stimulation"
-trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
-[simulation]
-duration_s = 0.1
-"""
+SIM = SMALL_SIM_CONFIG
 POOL = 'preset = "tibialis_caillet"\n[parameters]\nanatomy = { n_units = 20 }\n'
 
 

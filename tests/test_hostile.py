@@ -4,20 +4,12 @@ from pathlib import Path
 
 import pytest
 
+from conftest import SMALL_SIM_CONFIG
 from neuromech import cli
 
 DEEP = 600   # levels of nesting: Python's recursion limit is 1000, tomllib uses ~2 frames a level
 
-SIM = """
-preset = "fusion_M1"
-[parameters]
-anatomy = { n_units = 20 }
-[input]
-kind = "stimulation"
-trains = [{ onset_s = 0.02, duration_s = 0.1, frequency_Hz = 50.0, intensity_mA = 3.15 }]
-[simulation]
-duration_s = 0.1
-"""
+SIM = SMALL_SIM_CONFIG
 
 DESIGN = """
 preset = "fusion_M1"

@@ -131,6 +131,8 @@ def test_calibration_measures_the_onset(subject):
     # the truth's ramp starts at 1 s (measured 1.01 s: the force's line over the units' ramp)
     on = subject.learned["reconstruction.ramp_onset_s"]
     assert abs(on - ONSET_S) < 0.2
+    lo, hi = subject.learned_intervals["reconstruction.ramp_onset_s"]
+    assert lo < on < hi
     assert subject.params["reconstruction"]["ramp_onset_s"] == on
 
 
@@ -207,6 +209,7 @@ def test_predict_force_cli_with_recruitment_force(cli_files, capsys):
                        "-o", str(d / "rf.csv"), "--recruitment-force", str(d / "force.csv"))
     assert code == 0, err
     assert "placement recruitment_force" in err
+    assert '"reconstruction.ramp_onset_s.ci95"' in (d / "subject.toml").read_text()
     side = json.loads((d / "rf.json").read_text())
     assert side["placement"]["method"] == "recruitment_force"
     assert "--recruitment-force" in json.dumps(side["inputs"])
