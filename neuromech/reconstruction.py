@@ -69,7 +69,7 @@ import numpy as np
 
 from .anatomy import Muscle
 from .errors import InputError
-from .metrics import smoothed_rate
+from .metrics import PAUSE_ISI_S, smoothed_rate
 from .parameters import HYSTERESIS_MODES, Parameters
 from .recruitment import peak_rates, thresholds
 from .spikes import SpikeTrains
@@ -592,13 +592,19 @@ class PoolReconstruction:
 def _usable(trains: Sequence[np.ndarray], field_name: str) -> tuple[list[np.ndarray], np.ndarray, list[str]]:
     keep, warn = [], []
     for j, tr in enumerate(trains):
-        if np.asarray(tr).size >= MIN_DISCHARGES:
-            keep.append(j)
-        else:
-            warn.append(f"{field_name}: unit {j + 1} has {np.asarray(tr).size} discharge(s), fewer than "
+        tr = np.asarray(tr, dtype=float)
+        if tr.size < MIN_DISCHARGES:
+            warn.append(f"{field_name}: unit {j + 1} has {tr.size} discharge(s), fewer than "
                         f"{MIN_DISCHARGES}: skipped")
+        elif not np.any(np.diff(tr) < PAUSE_ISI_S):
+            # every interval a pause: the unit has no discharge rate to read a drive from, or to score
+            warn.append(f"{field_name}: unit {j + 1} never fires two discharges within {PAUSE_ISI_S:g} s "
+                        "(every interval a pause): skipped")
+        else:
+            keep.append(j)
     if not keep:
-        raise InputError(field_name, f"no unit has >= {MIN_DISCHARGES} discharges", ">= 1 such unit")
+        raise InputError(field_name, f"no unit has >= {MIN_DISCHARGES} discharges with a rate (an interval "
+                         f"< {PAUSE_ISI_S:g} s)", ">= 1 such unit")
     return [np.asarray(trains[j], dtype=float) for j in keep], np.array(keep, dtype=np.int64), warn
 
 

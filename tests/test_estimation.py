@@ -556,3 +556,21 @@ def test_tendon_force_is_fitted_at_its_own_default_step():
                        muscle=m, observe="F_e", start={"F_max": 250.0})
     assert idn.info["step_s"] == 5e-4
     assert abs(idn.estimate["F_max"] / 300.0 - 1) < 0.005 and idn.nrmse < 0.01
+
+
+def test_a_force_in_N_and_in_percent_mvc_read_as_one_drive():
+    """One meaning of "MVC": the model's force at full excitation (``info["mvc_force_N"]``). A force
+    given in % MVC and the same force in N on that scale estimate the same drive (a force scaled to
+    F_max instead, the double meaning of before, reads a drive far higher)."""
+    p = nm.load_preset("tibialis_caillet", {"anatomy.n_units": 100})
+    m = nm.Muscle.from_parameters(p)
+    t = np.arange(0.0, 6.0, 1e-3)
+    pct = 35.0 * np.clip(np.minimum((t - 0.5) / 2.0, (5.5 - t) / 2.0), 0.0, 1.0)
+    a = est.estimate_drive(est.ForceRecording(t, pct, "mvc_percent"), p, muscle=m, knot_spacing_s=0.1, n_bins=8,
+                           uncertainty=False)
+    mvc = a.info["mvc_force_N"]
+    assert 0 < mvc < p["mechanics"]["F_max_N"]          # full excitation does not reach F_max here
+    b = est.estimate_drive(est.ForceRecording(t, pct / 100.0 * mvc, "N"), p, muscle=m, knot_spacing_s=0.1, n_bins=8,
+                           uncertainty=False)
+    assert b.info["mvc_force_N"] == pytest.approx(mvc)
+    assert np.max(np.abs(a.drive_percent - b.drive_percent)) < 0.5

@@ -1025,3 +1025,16 @@ def test_leave_one_out_of_a_real_record_cut_on_the_plateau():
     # measured 10.2 % / 0.876; with the derecruitment line fitted to the cut: 29.4 % / 0.59 (the
     # plateau's drive wobble switched the predicted units off). Bound: Caillet 2022's whole-record 14.9 %
     assert s["median_nrmse_percent"] < 14.9 and s["mean_r2"] > 0.8, s
+
+
+def test_a_unit_whose_every_interval_is_a_pause_is_skipped_not_scored_nan(truth):
+    """A unit firing every 3 s has no rate (each interval a pause): it reads no drive and would score
+    nRMSE 0/0; it is skipped with a warning, in the pool and the leave-one-out."""
+    slow = np.array([1.0, 4.0, 7.0])
+    trains = list(truth.trains) + [slow]
+    pool = rc.reconstruct_pool(trains, truth.muscle, truth.params, DUR)
+    assert any("every interval a pause" in w for w in pool.warnings)
+    assert pool.used.size == len(truth.trains)
+    loo = rc.leave_one_out(trains, truth.result.time_s, truth.result.force_N, DUR)
+    assert loo.skipped == (len(trains),)
+    assert np.all(np.isfinite(loo.column("nrmse_percent")))
