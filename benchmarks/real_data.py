@@ -120,9 +120,9 @@ def predicted(params, trains, t_ref, f_ref, duration, recruitment_force=False) -
 
 def _row(label: str, d: dict) -> str:
     pl = d["placement"]
-    lo, hi = pl["lowest_unit_excitation_ci95_percent"]
+    lo, hi = ("?" if v is None else f"{v:.1f}" for v in pl["lowest_unit_excitation_ci95_percent"])
     return (f"{label}: NRMSE {100 * d['nrmse']:.2f} % (plateau {d['plateau_error_percent']:+.1f} %), placement "
-            f"{pl['method']}, lowest unit at {pl['lowest_unit_excitation_percent']:.1f} % ({lo:.1f} .. {hi:.1f}), "
+            f"{pl['method']}, lowest unit at {pl['lowest_unit_excitation_percent']:.1f} % ({lo} .. {hi}), "
             f"{d['wall_s']:.1f} s" + ("".join(f" [{w}]" for w in pl["warnings"])))
 
 

@@ -92,10 +92,11 @@ class Placement:
 
     def info(self) -> dict:
         """The placement as plain values (a sidecar's ``placement``)."""
+        fin = lambda v: v if v is None or math.isfinite(v) else None   # JSON has no infinity: null
         return {"method": self.method, "pool_start_Hz": self.pool_start_Hz,
-                "pool_start_ci95_Hz": list(self.interval_Hz), "onset_s": self.onset_s,
+                "pool_start_ci95_Hz": [fin(v) for v in self.interval_Hz], "onset_s": self.onset_s,
                 "lowest_unit_excitation_percent": self.lowest_excitation_percent,
-                "lowest_unit_excitation_ci95_percent": list(self.lowest_excitation_interval),
+                "lowest_unit_excitation_ci95_percent": [fin(v) for v in self.lowest_excitation_interval],
                 "forward_runs": self.n_runs, "warnings": list(self.warnings)}
 
     def summary(self) -> str:
