@@ -28,7 +28,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from neuromech.anatomy import Muscle
 from neuromech.errors import InputError
@@ -87,6 +86,8 @@ def lowpass(x: np.ndarray, fsamp_Hz: float, cutoff_Hz: float, order: int = 4, pa
         raise InputError("cutoff_Hz", f"{cutoff_Hz!r}", "> 0")
     if cutoff_Hz >= 0.5 * fsamp_Hz:
         return np.asarray(x, float).copy()
+    from scipy.signal import butter, sosfiltfilt   # here: ~1 s to import, which every command would pay
+
     sos = butter(order, cutoff_Hz, fs=fsamp_Hz, output="sos")
     x = np.asarray(x, float)
     pad = min(x.shape[-1] - 1, 3 * int(np.ceil(fsamp_Hz / cutoff_Hz)))

@@ -48,7 +48,6 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
-from scipy.signal import lfilter
 
 import neuromech as nm
 from neuromech import calcium as cal
@@ -112,6 +111,8 @@ def fine_calcium(times_s, ct: cal.CalciumType, tau_D_s: float, n_fine: int,
             w = cal.filter_weights((m + 1) * fine_dt_s - t_a, ct.tau_1_s, ct.tau_2_s)  # (n, 6)
             for j in range(6):
                 inj[j, g] = np.bincount(m + 1, weights=w[:, j], minlength=n_fine + 1)
+    from scipy.signal import lfilter   # here: scipy.signal takes ~1 s to import, every command would pay it
+
     d = np.exp(-lam * fine_dt_s)
     c = np.zeros((len(trains), n_fine + 1))
     for j in range(6):

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 import neuromech as nm
 from neuromech.errors import InputError, finite_real
@@ -247,6 +246,8 @@ def fit_threshold_slope(params: Parameters, target="TA", muscle: nm.Muscle | Non
     vals = [rms(g) for g in grid]
     k = int(np.argmin(vals))
     span = (grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)])
+    from scipy.optimize import minimize_scalar   # here: scipy.optimize takes ~0.3 s to import
+
     res = minimize_scalar(rms, bounds=span, method="bounded", options={"xatol": 1e-5})
     log_a = float(res.x) if res.fun <= vals[k] else float(grid[k])
     a = float(np.exp(log_a))
