@@ -247,7 +247,9 @@ def _delsys_files(tmp_path, fs=2000.0, dur=3.0):
     savemat(raw, {"Fs": np.full(5, fs), "Data": data, "Channels": channels})   # Fs: one per channel
     mus = tmp_path / "decomposition"
     mus.mkdir()
-    trains = [np.round(np.sort(rng.uniform(0.2, 2.8, k)) * fs) / fs for k in (30, 22, 41)]
+    # trains a motor unit can fire (the commands refuse discharges under 2 ms apart): evenly spread,
+    # jittered by up to 5 ms
+    trains = [np.round((np.linspace(0.2, 2.8, k) + rng.uniform(-0.005, 0.005, k)) * fs) / fs for k in (30, 22, 41)]
     rows = max(t.size for t in trains)
     table = np.full((rows, len(trains)), np.nan)
     for j, t in enumerate(trains):
