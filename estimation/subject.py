@@ -72,6 +72,8 @@ class SubjectCalibration:
     learned: dict = field(default_factory=dict)
     #: their 95 % intervals (the onset: its line fit's standard error)
     learned_intervals: dict = field(default_factory=dict)
+    #: calibrated on several contractions: each one's d0 (and interval), fit NRMSE and onset
+    contractions: list = field(default_factory=list)
 
     def summary(self) -> str:
         lines = [f"subject calibration: {self.message} (status {self.status}), fit NRMSE "
@@ -180,85 +182,136 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
     ``trains``: the decomposed units' discharge times (s), file order; ``force_time_s``,
     ``force_N``: the recorded force, which must cover ``[0, duration_s]``. Raises
     :class:`~neuromech.errors.SolverError` (with the solver's status) when the fit fails.
+    Several contractions of one subject: :func:`calibrate_subject_on`.
     """
+    return calibrate_subject_on([(trains, force_time_s, force_N, duration_s)], params, fit_gain, progress)
+
+
+def calibrate_subject_on(contractions, params: nm.Parameters, fit_gain: bool = False,
+                         progress=None) -> SubjectCalibration:
+    """:func:`calibrate_subject` on several contractions of one subject, each ``(trains,
+    force_time_s, force_N, duration_s)`` on one force scale: one F_max (and s) for all, each
+    contraction its own d0 (its anchor is its own lowest decomposed units); the subject takes the
+    first's d0 and the mean of the contractions' onsets (``reconstruction.ramp_onset_s``: one
+    protocol's onsets jitter by a few tenths of a second, and a mean of several carries less of it).
+    The other contractions' d0 and onsets are in :attr:`SubjectCalibration.contractions`."""
     from scipy.optimize import least_squares
 
     from neuromech.placement import MIN_RAMP_S, ramp_window, ramp_zero_time, recorded_ramp_onset
     from neuromech.reconstruction import pool_drive
 
-    ft, f = check_force(force_time_s, force_N)
+    if not contractions:
+        raise InputError("contractions", "none", ">= 1 contraction")
+    recs = []
+    for trains, force_time_s, force_N, duration_s in contractions:
+        ft, f = check_force(force_time_s, force_N)
+        recs.append((trains, ft, f, float(duration_s)))
     from .progress import SILENT
 
     progress = progress or SILENT
     t0 = time.perf_counter()
-    names = FIT_NAMES if fit_gain else FIT_NAMES[:2]
+    k = len(recs)
+    # the fitted vector: F_max, one d0 per contraction, and s with fit_gain
+    names = [FIT_NAMES[0], FIT_NAMES[1]] + [f"{FIT_NAMES[1]} (contraction {i + 1})" for i in range(1, k)] \
+        + ([FIT_NAMES[2]] if fit_gain else [])
     grid_dt = FIT_OUTPUT_DT_S
     n_eval = [0]
     # the uncalibrated start: eq 2's gain, the lowest decomposed units at the pool's first threshold
     st = reconstruction_settings(params)
-    x0 = np.array([params["mechanics"]["F_max_N"], st["drive_offset_Hz"], st["drive_gain_Hz_per_percent"]])
-    # the contraction's onset, measured on this force as the ramp-onset placement measures a
-    # prediction's (neuromech.placement). The fit itself places the pool by the anchor (this record's
+    F0, d00, s0 = params["mechanics"]["F_max_N"], st["drive_offset_Hz"], st["drive_gain_Hz_per_percent"]
+    # each contraction's onset, measured on its force as the ramp-onset placement measures a
+    # prediction's (neuromech.placement). The fit itself places the pool by the anchor (the record's
     # own units) with the drive's lead as it is: fitted with the lead ramping from the onset instead,
     # TA_35_H's calibration predicted TA_50 11.0 % off instead of 9.1 % (the other five held-out
     # predictions of docs/real-data.md moved by -3.0 .. +1.6 points, mean equal)
-    pd = pool_drive(trains, nm.Muscle.from_parameters(params), params, duration_s)
-    t1, tp = ramp_window(pd)
+    muscle = nm.Muscle.from_parameters(params)
+    onsets = []
+    for trains, ft, f, duration_s in recs:
+        pd = pool_drive(trains, muscle, params, duration_s)
+        t1, tp = ramp_window(pd)
+        if st["placement"] != "anchor" and tp - t1 >= MIN_RAMP_S:
+            onsets.append((recorded_ramp_onset(pd, ft, f), ramp_zero_time(ft, f, t1, tp)[1]))
     learned, learned_ci = {}, {}
-    if st["placement"] != "anchor" and tp - t1 >= MIN_RAMP_S:
-        on = learned["reconstruction.ramp_onset_s"] = recorded_ramp_onset(pd, ft, f)
-        se = ramp_zero_time(ft, f, t1, tp)[1]
-        learned_ci = {"reconstruction.ramp_onset_s": (on - 1.96 * se, on + 1.96 * se)}
+    if onsets and len(onsets) == k:
+        on = float(np.mean([o for o, _ in onsets]))
+        # the mean's standard error: each line fit's, and the spread between the contractions
+        se = math.sqrt(sum(e ** 2 for _, e in onsets) / k ** 2
+                       + (float(np.var([o for o, _ in onsets], ddof=1)) / k if k > 1 else 0.0))
+        learned["reconstruction.ramp_onset_s"] = on
+        learned_ci["reconstruction.ramp_onset_s"] = (on - 1.96 * se, on + 1.96 * se)
     fit_params = params.override({"reconstruction.placement": "anchor"})
     if "ramp_onset_s" in params.get("reconstruction", {}):    # a subject file recalibrated
         fit_params = _without(fit_params, "reconstruction.ramp_onset_s")
 
-    def run(x, dt_s=FIT_DT_S):
-        p = fit_params.override(dict(zip(names, (float(v) for v in x))))
-        res, _ = predict_force(trains, p, duration_s, dt_s=dt_s, output_dt_s=grid_dt)
+    def run(r, F, d0, s=None, dt_s=FIT_DT_S):
+        trains, _, _, duration_s = recs[r]
+        over = {FIT_NAMES[0]: float(F), FIT_NAMES[1]: float(d0)}
+        if s is not None:
+            over[FIT_NAMES[2]] = float(s)
+        res, _ = predict_force(trains, fit_params.override(over), duration_s, dt_s=dt_s, output_dt_s=grid_dt)
         n_eval[0] += 1
         progress.step(f"forward run {n_eval[0]}")
         return res.time_s, res.force_N
 
+    def unpack(x):
+        return x[0], x[1:1 + k], (x[1 + k] if fit_gain else None)
+
     # 1. a coarse grid over (d0, s), F_max scaled by least squares at each point (the force is
     #    nearly proportional to F_max: doubling it doubles the force to 1 %): the misfit is
-    #    piecewise in (d0, s) (units enter and leave), so a local solver alone stalls
-    lo = np.array([b[0] for b in BOUNDS])[:len(names)]
-    hi = np.array([b[1] for b in BOUNDS])[:len(names)]
-    x0 = x0[:len(names)]
-    ref = None
-    best = (math.inf, x0)
-    progress.stage(f"grid over d0 ({len(GRID_OFFSET)} points" + (f" x {len(GRID_GAIN)} gains)" if fit_gain else ")"))
+    #    piecewise in (d0, s) (units enter and leave), so a local solver alone stalls; each
+    #    contraction picks its own d0, the gain is common
+    b_lo = [BOUNDS[0][0]] + [BOUNDS[1][0]] * k + ([BOUNDS[2][0]] if fit_gain else [])
+    b_hi = [BOUNDS[0][1]] + [BOUNDS[1][1]] * k + ([BOUNDS[2][1]] if fit_gain else [])
+    lo, hi = np.array(b_lo), np.array(b_hi)
+    refs: list = [None] * k
+    times: list = [None] * k
+    best = (math.inf, np.array([F0] + [d00] * k + ([s0] if fit_gain else [])))
+    progress.stage(f"grid over d0 ({len(GRID_OFFSET)} points" + (f" x {len(GRID_GAIN)} gains)" if fit_gain else ")")
+                   + (f", {k} contractions" if k > 1 else ""))
     for s_ in (GRID_GAIN if fit_gain else (None,)):
-        for d_ in GRID_OFFSET:
-            x = np.array([x0[0], x0[1] + d_] + ([s_] if fit_gain else []))
-            t, y = run(x, dt_s=GRID_DT_S)
-            if ref is None:
-                ref = np.interp(t, ft, f)
-            k = float(np.dot(y, ref) / np.dot(y, y)) if np.dot(y, y) > 0 else 0.0
-            if not k > 0:
-                continue
-            x[0] = float(np.clip(x[0] * k, lo[0], hi[0]))
-            e = float(np.sum((k * y - ref) ** 2))
-            if e < best[0]:
-                best = (e, x)
+        picks = []
+        for r in range(k):
+            pick = None
+            for d_ in GRID_OFFSET:
+                t, y = run(r, F0, d00 + d_, s_, dt_s=GRID_DT_S)
+                if refs[r] is None:
+                    refs[r], times[r] = np.interp(t, recs[r][1], recs[r][2]), t
+                ref = refs[r]
+                kk = float(np.dot(y, ref) / np.dot(y, y)) if np.dot(y, y) > 0 else 0.0
+                if not kk > 0:
+                    continue
+                e = float(np.sum((kk * y - ref) ** 2))
+                if pick is None or e < pick[0]:
+                    pick = (e, d00 + d_, float(np.dot(y, ref)), float(np.dot(y, y)))
+            picks.append(pick)
+        if any(p is None for p in picks):
+            continue
+        e = sum(p[0] for p in picks)
+        if e < best[0]:
+            # one F_max for all: the least-squares scale over the contractions together
+            scale = sum(p[2] for p in picks) / sum(p[3] for p in picks)
+            x = np.array([float(np.clip(F0 * scale, lo[0], hi[0]))] + [p[1] for p in picks]
+                         + ([s_] if fit_gain else []))
+            best = (e, x)
     x0 = np.clip(best[1], lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
+    if any(r is None for r in refs):
+        raise SolverError("calibrate-subject: no forward run made any force", status="no_force")
 
-    # 2. local refinement of all three, steps large enough to see past single-unit events
+    # 2. local refinement of all together, steps large enough to see past single-unit events
     progress.stage("least-squares refinement")
     def resid(x):
-        _, y = run(x)
-        return y - ref
+        F, d0s, s = unpack(x)
+        return np.concatenate([run(r, F, d0s[r], s)[1] - refs[r] for r in range(k)])
 
     try:
-        scale = np.array([max(x0[0] * 0.1, 1.0), 1.0, 0.05])[:len(names)]
-        step = np.array([1e-2, 0.05 / max(abs(x0[1]), 1.0), 0.05])[:len(names)]
-        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, diff_step=step, max_nfev=100)
+        scale = np.array([max(x0[0] * 0.1, 1.0)] + [1.0] * k + ([0.05] if fit_gain else []))
+        step = np.array([1e-2] + [0.05 / max(abs(x0[1 + r]), 1.0) for r in range(k)] + ([0.05] if fit_gain else []))
+        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=scale, diff_step=step, max_nfev=100 * k)
     except (ValueError, np.linalg.LinAlgError) as e:
         raise SolverError(f"calibrate-subject: the fit failed ({e})", status="exception") from None
     if sol.status <= 0 or not np.all(np.isfinite(sol.x)) or not np.all(np.isfinite(sol.fun)):
         raise SolverError(f"calibrate-subject: the fit did not converge ({sol.message})", status=str(sol.status))
-    est = dict(zip(names, (float(v) for v in sol.x)))
+    every = dict(zip(names, (float(v) for v in sol.x)))
     r = sol.fun
     dof = max(r.size - sol.x.size, 1)
     s2 = float(np.dot(r, r)) / dof * _correlation_samples(r)
@@ -268,13 +321,19 @@ def calibrate_subject(trains, force_time_s, force_N, params: nm.Parameters, dura
         sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
     except np.linalg.LinAlgError:
         sd = np.full(sol.x.size, np.inf)
-    ints = {k: (float(est[k] - 1.96 * sd[i]), float(est[k] + 1.96 * sd[i])) for i, k in enumerate(names)}
-    fitted = ref + r
-    nrmse = float(np.sqrt(np.mean(r ** 2)) / np.ptp(ref))
+    ints = {n: (float(every[n] - 1.96 * sd[i]), float(every[n] + 1.96 * sd[i])) for i, n in enumerate(names)}
+    n0 = refs[0].size
+    fitted = refs[0] + r[:n0]
+    nrmse = float(np.sqrt(np.mean(r ** 2)) / np.mean([np.ptp(x) for x in refs]))
     _check_fit(sol, names, lo, hi, ints)
-    return SubjectCalibration(params.override({**est, **learned}), est, ints, int(sol.status), str(sol.message), nrmse,
-                              n_eval[0], time.perf_counter() - t0, t, ref, fitted, learned=learned,
-                              learned_intervals=learned_ci)
+    est = {n: every[n] for n in names if n in FIT_NAMES}
+    starts = np.cumsum([0] + [x.size for x in refs])
+    per = [{"drive_offset_Hz": every[names[1 + i]], "drive_offset_ci95_Hz": list(ints[names[1 + i]]),
+            "fit_nrmse": float(np.sqrt(np.mean(r[starts[i]:starts[i + 1]] ** 2)) / np.ptp(refs[i]))}
+           | ({"ramp_onset_s": onsets[i][0]} if len(onsets) == k else {}) for i in range(k)]
+    return SubjectCalibration(params.override({**est, **learned}), est, {n: ints[n] for n in est}, int(sol.status),
+                              str(sol.message), nrmse, n_eval[0], time.perf_counter() - t0, times[0], refs[0], fitted,
+                              learned=learned, learned_intervals=learned_ci, contractions=per if k > 1 else [])
 
 
 def _check_fit(sol, names, lo, hi, intervals) -> None:

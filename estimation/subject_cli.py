@@ -113,50 +113,70 @@ def _commit() -> None:
     commit_outputs()
 
 
-def _cmd_calibrate_subject(args) -> int:
-    from neuromech.cache import file_sha256
+def _calibration_contraction(args, recording: str, force_csv: str, params):
+    """One contraction of calibrate-subject, read and checked before any work: (trains, time_s,
+    force_N, duration_s)."""
+    import argparse
 
-    from .subject import calibrate_subject
-
-    out = _check_out(args.output, "-o")
-    plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
-    _distinct({"-o": out, "--plot": plot}, args.recording, args.muscle, "REC.mat")
-    from neuromech.cli import check_distinct_outputs
-
-    check_distinct_outputs({"-o": out, "--plot": plot}, {"--force": args.force})
-    _check_subject(args.muscle)
-    params, _ = _load_muscle(args.muscle)
-    rec = _recording(args)
+    rec = _recording(argparse.Namespace(**{**vars(args), "recording": recording}))
     trains = _trains(rec)
-    ft, f = _force_csv(args.force, trains, column=args.column)
+    ft, f = _force_csv(force_csv, trains, column=args.column)
     from .subject import check_force
 
-    ft, f = check_force(ft, f, args.force)
-    _check_plausible(trains, args.recording, (ft, f, args.force, "N"), params)
+    ft, f = check_force(ft, f, force_csv)
+    _check_plausible(trains, recording, (ft, f, force_csv, "N"), params)
     duration = float(ft[-1])
     _check_pool(params, rec)
     from neuromech.limits import check_calibration, check_prediction
 
     check_prediction("--force", trains, params, duration)
     check_calibration("--force", trains, params, duration)
-    _warn_short(trains, args.recording)
+    _warn_short(trains, recording)
+    return trains, ft, f, duration
+
+
+def _cmd_calibrate_subject(args) -> int:
+    from neuromech.cache import file_sha256
+
+    from .subject import calibrate_subject_on
+
+    recordings = [args.recording] + list(args.more_recordings)
+    forces = list(args.force)
+    if len(forces) != len(recordings):
+        raise InputError("--force", f"{len(forces)} force file(s) for {len(recordings)} recording(s)",
+                         "one --force per recording, in the same order")
+    out = _check_out(args.output, "-o")
+    plot = _check_out(args.plot, "--plot", figure=True) if args.plot else None
+    for r in recordings:
+        _distinct({"-o": out, "--plot": plot}, r, args.muscle, "REC.mat")
+    from neuromech.cli import check_distinct_outputs
+
+    check_distinct_outputs({"-o": out, "--plot": plot}, {f"--force {c}": c for c in forces})
+    _check_subject(args.muscle)
+    params, _ = _load_muscle(args.muscle)
+    contractions = [_calibration_contraction(args, r, c, params) for r, c in zip(recordings, forces)]
     try:
         from .progress import Progress
 
-        cal = calibrate_subject(trains, ft, f, params, duration, fit_gain=args.fit_gain,
-                                progress=Progress("calibrate-subject", enabled=not args.quiet))
+        cal = calibrate_subject_on(contractions, params, fit_gain=args.fit_gain,
+                                   progress=Progress("calibrate-subject", enabled=not args.quiet))
     except SolverError as e:
         print(f"{PROG}: calibrate-subject: {e}", file=sys.stderr)
         return 1
     base_kind, base, overrides = _base_of(args.muscle)
-    cal.provenance = {"recording": str(Path(args.recording).resolve()), "recording_sha256": file_sha256(args.recording),
-                      "force": str(Path(args.force).resolve()), "force_sha256": file_sha256(args.force),
-                      "muscle": str(args.muscle), "duration_s": duration}
+    files = [{"recording": str(Path(r).resolve()), "recording_sha256": file_sha256(r),
+              "force": str(Path(c).resolve()), "force_sha256": file_sha256(c), "duration_s": k[3]}
+             for r, c, k in zip(recordings, forces, contractions)]
+    cal.provenance = {**files[0], "muscle": str(args.muscle)}
+    if len(files) > 1:   # every contraction, the first also above (what a single calibration writes)
+        cal.provenance["contractions"] = [f | c for f, c in zip(files, cal.contractions)]
     cal.to_toml(out, base, base_kind, overrides)
     if plot:
         cal.plot(plot, title=f"calibration on {Path(args.recording).name}")
     _commit()
-    print(f"{PROG}: {cal.summary()}\n{PROG}: -> {out}{_created()}", file=sys.stderr)
+    extra = "".join(f"\n  contraction {i + 1} ({Path(r).name}): d0 {c['drive_offset_Hz']:.4g} Hz, fit NRMSE "
+                    f"{100 * c['fit_nrmse']:.2f} %" for i, (r, c) in enumerate(zip(recordings, cal.contractions)))
+    print(f"{PROG}: {cal.summary()}{extra}\n{PROG}: -> {out}{_created()}", file=sys.stderr)
     return 0
 
 
@@ -226,7 +246,10 @@ def register_calibrate_subject(subparsers) -> None:
                                           "reconstructed pool of REC.mat makes the force of FORCE.csv; write a "
                                           "subject file every command takes as --muscle.")
     _recording_args(s)
-    s.add_argument("--force", required=True, metavar="FORCE.csv", help="time_s,force_N (N)")
+    s.add_argument("more_recordings", nargs="*", metavar="REC2.mat",
+                   help="more contractions of the same subject (one F_max; each its own --force, in order)")
+    s.add_argument("--force", required=True, action="append", metavar="FORCE.csv",
+                   help="time_s,force_N (N), one per recording in their order, on one force scale")
     s.add_argument("--column", metavar="NAME", help="the force column of FORCE.csv, in N (default: force_N)")
     s.add_argument("--muscle", required=True, metavar="CFG", help="config, parameter file or preset name")
     s.add_argument("-o", "--output", required=True, metavar="subject.toml")

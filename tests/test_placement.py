@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -281,3 +282,31 @@ def test_another_level_and_a_decomposition_without_the_small_units():
     assert len(late) == 16
     assert err(late, "TA_35_H") <= 0.10
     assert err(tr["TA_35_H"], "TA_35_H") <= 0.08
+
+
+def test_calibrate_subject_on_two_contractions_lists_each(cli_files, truth, capsys, tmp_path):
+    """Two contractions of one subject (here: two decompositions of one, the spread units and the
+    late ones): one F_max, each its own d0, the onsets averaged; [calibration] lists each with its
+    sha256. One --force per recording."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover
+        import tomli as tomllib
+
+    d = cli_files
+    save_mat(tmp_path / "all.mat", truth.trains, duration_s=DUR, ref=np.zeros(int(DUR * 2048)))
+    out = tmp_path / "s2.toml"
+    code, _, err = run(capsys, "calibrate-subject", str(tmp_path / "all.mat"), str(d / "late.mat"),
+                       "--force", str(d / "force.csv"), "--force", str(d / "force.csv"),
+                       "--muscle", str(d / "subject.toml"), "-o", str(out), "--quiet")
+    assert code == 0, err
+    assert "contraction 2 (late.mat)" in err
+    cal = tomllib.loads(out.read_text())["calibration"]
+    assert [Path(c["recording"]).name for c in cal["contractions"]] == ["all.mat", "late.mat"]
+    assert all(len(c["recording_sha256"]) == 64 and len(c["force_sha256"]) == 64 for c in cal["contractions"])
+    F = tomllib.loads(out.read_text())["parameters"]["mechanics"]["F_max_N"]
+    assert abs(F - 600.0) / 600.0 < 0.1                     # the truth's F_max (measured 0.7 % off)
+    msg = assert_user_error(capsys, [tmp_path / "s3.toml"], "calibrate-subject", str(tmp_path / "all.mat"),
+                            str(d / "late.mat"), "--force", str(d / "force.csv"), "--muscle", str(d / "subject.toml"),
+                            "-o", str(tmp_path / "s3.toml"))
+    assert "one --force per recording" in msg
