@@ -1,4 +1,4 @@
-"""Subject calibration for force prediction from decomposed motor units (issue 12).
+"""Subject calibration for force prediction from decomposed motor units.
 
 ``calibrate_subject`` fits, on one contraction with its force in N, the parameters that
 :func:`neuromech.predict_force` needs beyond the preset:
@@ -10,7 +10,11 @@
   how fast they fire.
 
 First a coarse grid over (d0, s) with F_max scaled by linear least squares at each point (the
-misfit is piecewise in d0 and s: units enter and leave), then all three refined together.
+misfit is piecewise in d0 and s: units enter and leave), then all three refined together. The fit
+places the pool by the anchor (the record's own lowest units); it also measures the contraction's
+onset on the force (``reconstruction.ramp_onset_s``), which a calibrated subject's spikes-only
+placement uses on other records (:mod:`neuromech.placement`). Several contractions of one subject
+(:func:`calibrate_subject_on`): one F_max, a d0 each, the onsets averaged.
 
 The refinement is least squares (scipy's trust-region reflective, bounded) of the predicted against the recorded
 force on a 10 ms grid, each residual a forward run of the reconstructed pool (0.5 ms step: its force
@@ -67,8 +71,8 @@ class SubjectCalibration:
     force_N: np.ndarray = field(repr=False)
     fitted_N: np.ndarray = field(repr=False)
     provenance: dict = field(default_factory=dict)
-    #: values measured rather than fitted (no interval): ``reconstruction.ramp_onset_s``, the
-    #: contraction's onset on the calibration force (s), which the ramp-onset placement uses
+    #: values measured on the calibration force rather than fitted: ``reconstruction.ramp_onset_s``,
+    #: the contraction's onset (s), which the ramp-onset placement uses (neuromech.placement)
     learned: dict = field(default_factory=dict)
     #: their 95 % intervals (the onset: its line fit's standard error)
     learned_intervals: dict = field(default_factory=dict)

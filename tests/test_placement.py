@@ -6,7 +6,7 @@ test_reconstruction's) under a trapezoid whose FORCE ramps linearly from 1 s (as
 force target; the excitation warped to give it), calibrated on 20 units spread over the recruitment
 range with the true force; the held-out decompositions keep every third unit first firing above
 half the plateau force, the case a strong contraction's decomposition brings. Tolerances: each says what the code measured when
-this file was written and is set with margin above it (real data: the issue's targets).
+this file was written and is set with margin above it (real data: the targets of the real-data work).
 """
 from __future__ import annotations
 
@@ -256,7 +256,7 @@ def _scaled(rec, scale):
 def test_another_level_and_a_decomposition_without_the_small_units():
     """Calibrated on TA_35_D, one force scale for all records (TA_35's 95th percentile = 210 N):
     TA_50 from its 14 units (measured 9.3 % spikes only, 6.9 % with the recruitment force) and
-    TA_35 from TA_35_H's 16 units above half the plateau force (7.3 %); the issue's targets."""
+    TA_35 from TA_35_H's 16 units above half the plateau force (7.3 %); the bounds are the goals set for it."""
     from neuromech.loaders import load_decomposed_mat
 
     paths = {n: real_mat(f"{n}.mat") for n in ("TA_35_D", "TA_35_H", "TA_50")}
