@@ -466,8 +466,9 @@ def _cmd_validate_units(args) -> int:
         loo_plot(loo, plot, title=f"leave-one-out: {Path(args.recording).name}")
     _commit()
     s = loo.summary()
-    print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): median "
-          f"nRMSE {s['median_nrmse_percent']:.1f} %, mean r^2 {s['mean_r2']:.3f}, median onset error "
+    print(f"{PROG}: leave-one-out on {s['n_units']} units of {Path(args.recording).name} (0-{t1:g} s): mean "
+          f"nRMSE {s['mean_nrmse_percent']:.1f} % (median {s['median_nrmse_percent']:.1f} %), mean r^2 "
+          f"{s['mean_r2']:.3f}, median onset error "
           f"{s['median_onset_error_s']:+.2f} s -> {out}, {spikes_out}{_created()}", file=sys.stderr)
     return 0
 

@@ -399,12 +399,12 @@ def test_leave_one_out_needs_three_units(truth):
 
 # ----------------------------------------------------------------------------- 5. real data
 
-# Caillet et al. 2022's leave-one-out (the data README and issue 12): median nRMSE %, mean r^2
-CAILLET_2022 = {"TA_35_D": (14.2, 0.869), "TA_35_H": (14.9, 0.856), "GM_30": (16.7, 0.784)}
+# Caillet et al. 2022's leave-one-out (the data README): nRMSE % and r^2, both means over units
+CAILLET_2022 = {"TA_35_D": (14.2, 0.869), "TA_35_H": (14.9, 0.856), "GM_30": (16.7, 0.784), "TA_50": (13.8, 0.863)}
 
 
 @pytest.mark.data
-@pytest.mark.parametrize("name, t1", [("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0)])
+@pytest.mark.parametrize("name, t1", [("TA_35_D", None), ("TA_35_H", None), ("GM_30", 36.0), ("TA_50", None)])
 def test_leave_one_out_beats_caillet_2022(name, t1):
     from neuromech.loaders import load_decomposed_mat
 
@@ -418,10 +418,12 @@ def test_leave_one_out_beats_caillet_2022(name, t1):
     out = rc.leave_one_out(trains, ft, f, dur)
     s = out.summary()
     nrmse_max, r2_min = CAILLET_2022[name]
-    # measured: TA_35_D 11.7 % / 0.888, TA_35_H 11.2 % / 0.872, GM_30 10.6 % / 0.858
+    # measured, mean nRMSE / mean r^2: TA_35_D 13.0 % / 0.900, TA_35_H 13.3 % / 0.882, GM_30 12.1 % /
+    # 0.886, TA_50 11.7 % / 0.895 (mean against their mean); median onset error within 0.25 s
     assert s["n_units"] + len(out.skipped) == rec.n_decomposed
-    assert s["median_nrmse_percent"] < nrmse_max, s
+    assert s["mean_nrmse_percent"] < nrmse_max, s
     assert s["mean_r2"] > r2_min, s
+    assert abs(s["median_onset_error_s"]) <= 0.25, s
 
 
 @pytest.mark.data
