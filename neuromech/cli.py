@@ -394,9 +394,13 @@ def _cmd_presets(args) -> int:
     if args.show is not None:
         from .config import dump_parameters
 
+        from .maximal import maximal_voluntary_force
+
         p = load_preset(args.show)
         print(f"# preset {args.show}: _base.toml merged with {args.show}.toml "
               f"(usable as preset_file)")
+        print(f"# its maximal voluntary force (MVC: the model's force at full excitation, neuromech.maximal): "
+              f"{maximal_voluntary_force(p):.1f} N; mechanics.F_max_N is the sum of the units' maximal forces")
         sys.stdout.write(dump_parameters(p))
         shown = True
     if not shown:

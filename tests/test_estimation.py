@@ -574,3 +574,26 @@ def test_a_force_in_N_and_in_percent_mvc_read_as_one_drive():
                            uncertainty=False)
     assert b.info["mvc_force_N"] == pytest.approx(mvc)
     assert np.max(np.abs(a.drive_percent - b.drive_percent)) < 0.5
+
+
+@pytest.mark.parametrize("name", ["tibialis_caillet", "quadriceps"])
+def test_the_mvc_presets_show_prints_is_estimate_drives_within_2_percent(name, capsys):
+    """One MVC: `presets --show` prints the exact model's force at full excitation
+    (neuromech.maximal); estimate-drive's % MVC scale is its surrogate's value of the same quantity.
+    Measured: tibialis_caillet 253.7 vs 256.7 N, quadriceps 257.2 vs 261.6 N."""
+    from neuromech import cli
+    from neuromech.maximal import maximal_voluntary_force
+
+    p = nm.load_preset(name)
+    m = nm.Muscle.from_parameters(p)
+    exact = maximal_voluntary_force(p, m)
+    surrogate = est.DriveModel(p, m, 8).mvc_force() if hasattr(est, "DriveModel") else None
+    if surrogate is None:
+        from estimation.drive import DriveModel
+
+        surrogate = DriveModel(p, m, 8).mvc_force()
+    assert abs(exact - surrogate) / surrogate < 0.02
+    assert exact < 0.5 * p["mechanics"]["F_max_N"]         # not F_max: full excitation reaches < half of it here
+    assert cli.main(["presets", "--show", name]) == 0
+    out = capsys.readouterr().out
+    assert f"{exact:.1f} N" in out.splitlines()[1]
