@@ -597,3 +597,8 @@ def test_the_mvc_presets_show_prints_is_estimate_drives_within_2_percent(name, c
     assert cli.main(["presets", "--show", name]) == 0
     out = capsys.readouterr().out
     assert f"{exact:.1f} N" in out.splitlines()[1]
+    if name == "tibialis_caillet":                         # the value docs/real-data.md quotes
+        from pathlib import Path
+
+        page = (Path(__file__).resolve().parents[1] / "docs" / "real-data.md").read_text()
+        assert f"{exact:.1f} N for `tibialis_caillet`" in page
