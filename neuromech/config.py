@@ -541,10 +541,8 @@ class SimulationConfig:
                              f"anatomy.n_units >= {m}")
         self.recording = rec
         if self.input.get("pool") == "reconstructed":
-            import dataclasses
-
-            from .placement import place_pool
-            from .reconstruction import build_pool, pool_drive, recording_trains
+            from .placement import place_pool, placed_pool
+            from .reconstruction import pool_drive, recording_trains
 
             duration = self.simulation.duration_s or rec.duration_s
             if duration > 0:   # the run's grid and the pool's size, before the pool is built
@@ -555,9 +553,7 @@ class SimulationConfig:
                            recording_trains(rec), self.params, duration, n_units=muscle.n_units)
             # placed as predict-force places it (a calibrated subject: by the ramp's timing)
             pd = pool_drive(recording_trains(rec), muscle, self.params, duration, field_name="input.path")
-            placement = place_pool(pd, muscle, self.params, duration)
-            pool = build_pool(pd, placement.pool_start_Hz, placement.onset_s, field_name="input.path")
-            pool = dataclasses.replace(pool, placement=placement, warnings=pool.warnings + placement.warnings)
+            pool = placed_pool(pd, place_pool(pd, muscle, self.params, duration), "input.path")
             for w in pool.warnings:
                 print(f"neuromech: warning: {w}", file=sys.stderr)
             self.reconstruction = pool

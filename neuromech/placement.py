@@ -46,7 +46,7 @@ from .reconstruction import CommonDrive, PoolDrive, PoolReconstruction, build_po
 from .simulate import simulate
 
 __all__ = ["PLACEMENTS", "Placement", "ramp_window", "ramp_zero_time", "recorded_ramp_onset",
-           "place_pool", "placement_method"]
+           "place_pool", "placed_pool", "placement_method"]
 
 #: The drive's plateau starts where it has covered this fraction of its rise from the first
 #: decomposed discharge to its maximum (the end of the ramp window).
@@ -377,6 +377,7 @@ def check_recruitment_force(pd: PoolDrive, time_s, force, field: str = "--recrui
     return t, f
 
 
-def reconstruct_placed(pd: PoolDrive, placement: Placement) -> PoolReconstruction:
-    """The pool of ``pd`` at ``placement``."""
-    return build_pool(pd, placement.pool_start_Hz, placement.onset_s)
+def placed_pool(pd: PoolDrive, placement: Placement, field_name: str = "spike trains") -> PoolReconstruction:
+    """The pool of ``pd`` built at ``placement``, which it carries (with its warnings)."""
+    pool = build_pool(pd, placement.pool_start_Hz, placement.onset_s, field_name=field_name)
+    return dataclasses.replace(pool, placement=placement, warnings=pool.warnings + placement.warnings)

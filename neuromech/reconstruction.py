@@ -60,7 +60,6 @@ Times in s, rates in Hz; arrays over units are in pool order unless stated.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -902,7 +901,7 @@ def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: 
     discharge), reconstructed (:func:`build_pool`), then the forward model
     (:func:`neuromech.simulate.simulate`). Returns ``(Result, PoolReconstruction)``; the result's
     columns are those of ``simulate``, its ``info["placement"]`` the placement found."""
-    from .placement import place_pool
+    from .placement import place_pool, placed_pool
     from .plausible import check_discharge_rates
     from .simulate import check_stability, check_times, simulate
 
@@ -913,9 +912,7 @@ def predict_force(trains: Sequence[np.ndarray], params: Parameters, duration_s: 
     check_stability(params, muscle, dt)
     pd = pool_drive(trains, muscle, params, duration_s, field_name=field_name)
     placement = place_pool(pd, muscle, params, duration_s, recruitment_force)
-    pool = build_pool(pd, placement.pool_start_Hz, placement.onset_s, field_name=field_name)
-    pool = dataclasses.replace(pool, placement=placement,
-                               warnings=pool.warnings + placement.warnings)
+    pool = placed_pool(pd, placement, field_name)
     res = simulate(muscle, pool.spikes, params, duration_s, dt_s=dt, output_dt_s=output_dt_s,
                    per_unit=per_unit)
     res.info.update(pool="reconstructed", n_decomposed=int(pool.used.size),
