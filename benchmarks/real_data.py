@@ -202,7 +202,8 @@ def markdown(res: dict) -> str:
     out += ["", "Within TA_35_D (spikes only): half of its units against the other half "
             + " / ".join(f"{100 * f[k]:.1f} %" for k in ("TA_35_D half 0 -> half 1", "TA_35_D half 1 -> half 0"))
             + f"; calibrated on 0-17 s, scored on the 17-34 s it never saw {100 * f['TA_35_D 0-17 s -> 17-34 s']:.1f} %.",
-            "", f"Run: {res['date']}, {res['machine']}, load average {res['load_average']:.1f} at the start."]
+            "", f"Run on {res['machine'].replace(' ,', ',')}, load average {res['load_average']:.1f} at the start "
+            "(the date is in the JSON)."]
     return "\n".join(out)
 
 
