@@ -228,8 +228,9 @@ def test_ci_installs_every_extra_with_test_and_checks_the_numbers():
     assert "python docs/make_numbers.py --check" in ci
     # the slow tests, in the default environment, after the default suite; README says so
     lines = [ln.strip() for ln in ci.splitlines()]
-    assert lines.index("python -m pytest -q -m slow --deselect tests/test_fuzz.py::test_fuzz_long") == lines.index("python -m pytest -q") + 2
+    assert lines.index("python -m pytest -q -m slow --deselect tests/test_fuzz.py::test_fuzz_long") == lines.index("python -m pytest -q -n auto") + 2
     text = README.read_text()
+    assert "pip install -e '.[test]' && python -m pytest -q -n auto\n" in text   # the command CI runs
     assert "CI runs them too, after it: `python -m pytest -q -m slow --deselect tests/test_fuzz.py::test_fuzz_long`" in text
     shown = re.search(r"pip install -e '\.\[(test,[\w,]+)\]' && NEUROMECH_REQUIRE_OPENHDEMG=1", text)
     assert shown and set(shown.group(1).split(",")) == extras
