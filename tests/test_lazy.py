@@ -1,4 +1,4 @@
-"""ocp, estimation and batch load their public names on first use (neuromech.lazy), and the
+"""neuromech, ocp, estimation and batch load their public names on first use (neuromech.lazy), and the
 command line loads only the plugin whose command runs: what `--help` and a command's start do not
 use is not imported. Each check runs in a fresh interpreter, since this one has imported everything."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-PACKAGES = ("ocp", "estimation", "batch")
+PACKAGES = ("neuromech", "ocp", "estimation", "batch")
 
 
 def _fresh(code: str) -> str:
@@ -32,6 +32,24 @@ def test_importing_a_package_loads_none_of_its_modules():
     out = _fresh("import sys, ocp, estimation, batch; "
                  "print(sorted(m for m in sys.modules if m.split('.')[0] in ('ocp', 'estimation', 'batch')))")
     assert out == "['batch', 'estimation', 'ocp']"
+
+
+def test_importing_neuromech_loads_neither_numpy_nor_casadi():
+    out = _fresh("import sys, neuromech; "
+                 "print(sorted(m for m in sys.modules if m.split('.')[0] in ('neuromech', 'numpy', 'casadi', 'scipy')))")
+    assert out == "['neuromech', 'neuromech.lazy', 'neuromech.version']"
+    # and the first use of a name loads what it needs
+    out = _fresh("import neuromech as nm; p = nm.load_preset('fusion_M1'); print(type(p).__name__, nm.TYPES[0])")
+    assert out.startswith("Parameters ")
+
+
+def test_the_studies_names_load_no_study_and_no_numpy():
+    out = _fresh("import sys; from neuromech.studies import STUDY_NAMES; "
+                 "print(len(STUDY_NAMES), sorted(m for m in sys.modules if m.split('.')[0] == 'numpy'))")
+    assert out == "8 []"
+    from neuromech import studies
+    from neuromech.studies import runner
+    assert studies.run_study is runner.run_study and studies.run_all is runner.run_all
 
 
 def test_a_name_that_is_also_its_module_stays_the_function():

@@ -242,7 +242,7 @@ BUILTIN_COMMANDS = ("simulate", "presets", "reproduce")
 
 def _studies_help() -> str:
     try:
-        from ..studies import STUDY_NAMES  # ~3 ms: the package's __init__ only, no study module
+        from ..studies import STUDY_NAMES  # the package alone: no study module, no numpy
     except ImportError:   # `reproduce` itself says why
         return "a study of the paper (none installed here)"
     return "one of " + ", ".join(STUDY_NAMES) + ", or all (every study, and DIR/summary.json)"
