@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from neuromech.errors import InputError, SolverError
+from neuromech.errors import InputError
 
 from .cli import (PROG, check_distinct_paths, check_format_args, check_out, created_utc, format_args,
                   load_muscle, parse_window)
@@ -157,14 +157,11 @@ def _cmd_calibrate_subject(args) -> int:
     _check_subject(args.muscle)
     params, _ = load_muscle(args.muscle)
     contractions = [_calibration_contraction(args, r, c, params) for r, c in zip(recordings, forces)]
-    try:
-        from .progress import Progress
+    from .progress import Progress
 
-        cal = calibrate_subject_on(contractions, params, fit_gain=args.fit_gain,
-                                   progress=Progress("calibrate-subject", enabled=not args.quiet))
-    except SolverError as e:
-        print(f"{PROG}: calibrate-subject: {e}", file=sys.stderr)
-        return 1
+    # a failed fit raises SolverError: the command line's one "neuromech: error: ..." line, exit 1
+    cal = calibrate_subject_on(contractions, params, fit_gain=args.fit_gain,
+                               progress=Progress("calibrate-subject", enabled=not args.quiet))
     base_kind, base, overrides = _base_of(args.muscle)
     files = [{"recording": str(Path(r).resolve()), "recording_sha256": file_sha256(r),
               "force": str(Path(c).resolve()), "force_sha256": file_sha256(c), "duration_s": k[3]}

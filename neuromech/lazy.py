@@ -9,6 +9,7 @@ one of its names is read, and ``from package import name`` and ``package.name`` 
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import sys
 import types
 
@@ -26,11 +27,12 @@ def lazy_exports(package: str, exports: dict[str, str]) -> None:
 
     class LazyPackage(types.ModuleType):
         def __getattr__(self, name: str):
-            try:
-                sub = exports[name]
-            except KeyError:
-                raise AttributeError(f"module {package!r} has no attribute {name!r}") from None
-            value = getattr(importlib.import_module(f"{package}.{sub}"), name)
+            if name not in exports:
+                # a submodule not imported yet (``nm.parameters.SCHEMA``), as an eager package had it
+                if not name.startswith("__") and importlib.util.find_spec(f"{package}.{name}") is not None:
+                    return importlib.import_module(f"{package}.{name}")
+                raise AttributeError(f"module {package!r} has no attribute {name!r}")
+            value = getattr(importlib.import_module(f"{package}.{exports[name]}"), name)
             self.__dict__[name] = value     # the next read is a plain lookup
             return value
 

@@ -654,6 +654,24 @@ def test_fuzz_calibrate_subject(rec, muscle, out, force, opts):
         check(argv, d, listing(d), may_fail=True)
 
 
+def test_calibrate_subject_whose_fit_is_unidentified_says_so_in_one_line():
+    """Found by the long profile: a 1 s force on the whole tibialis_caillet pool leaves F_max
+    unidentified (singular Jacobian); the command says so once, as every failed solve: exit 1, one
+    "neuromech: error: calibrate-subject failed: ..." line naming the command once, nothing written."""
+    with workdir() as d:
+        write_input(d / "r.mat", mat_content("ok"))
+        write_input(d / "c.toml", 'preset = "tibialis_caillet"\n')
+        write_input(d / "f.csv", force_1s("ok"))
+        before = listing(d)
+        code, err, _ = run_main(["calibrate-subject", "r.mat", "--force", "f.csv", "--muscle", "c.toml", "-o",
+                                 "out.csv", "--quiet"])
+        assert code == 1, err
+        check(["calibrate-subject", "r.mat", "--force", "f.csv", "--muscle", "c.toml", "-o", "out.csv", "--quiet"],
+              d, before, may_fail=True)
+        assert "neuromech: error: calibrate-subject failed: the 95 % interval of mechanics.F_max_N" in err, err
+        assert err.count("calibrate-subject") == 1, err
+
+
 @pytest.fixture(scope="module")
 def threaded_studies():
     """``neuromech study`` on a LocalCluster of threads (starts in 0.1 s, not worker processes)."""
@@ -931,7 +949,8 @@ def test_fuzz_caps(quadriceps, call, duration, n_units, m, horizon, step, window
     if call == "pool" and math.isfinite(duration) and duration > 0:
         assert max(n_units - m, 0) * duration / 0.01 <= limits.MAX_POOL_GRID
     if call == "loo" and math.isfinite(duration) and duration > 0:
-        assert m * m * duration / 0.01 <= limits.MAX_LOO_WORK
+        used = sum(t.size >= limits.MIN_DISCHARGES for t in trains)   # the units with a rate (trains end at 3 s)
+        assert used * used * max(duration / 0.01, 1.0) <= limits.MAX_LOO_WORK
     if call == "controller":
         assert round(horizon / step) <= MAX_CONTROL_STEPS and round(window / step) <= MAX_CONTROL_STEPS
 

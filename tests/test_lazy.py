@@ -41,6 +41,9 @@ def test_importing_neuromech_loads_neither_numpy_nor_casadi():
     # and the first use of a name loads what it needs
     out = _fresh("import neuromech as nm; p = nm.load_preset('fusion_M1'); print(type(p).__name__, nm.TYPES[0])")
     assert out.startswith("Parameters ")
+    # a submodule reads as an attribute before anything imported it, as when the package was eager
+    out = _fresh("import neuromech as nm; print(len(nm.parameters.SCHEMA) > 0, nm.errors.InputError.__name__)")
+    assert out == "True InputError"
 
 
 def test_the_studies_names_load_no_study_and_no_numpy():

@@ -364,7 +364,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         _error(str(e))
         return 2
     except (SolverError, FloatingPointError) as e:
-        _error(f"{args.command} failed: {e}")
+        msg = str(e)    # the API's messages name their command: said once
+        _error(f"{args.command} failed: {msg.removeprefix(f'{args.command}: ')}")
         return 1
     except BrokenPipeError:  # `neuromech presets | head`: the reader left; nothing more to say
         _quiet_stdout()
