@@ -179,6 +179,48 @@ def control() -> list[str]:
     return _section("Closed-loop FES (`benchmarks/bench_control.py`)", what, cmd, body)
 
 
+def control_joint() -> list[str]:
+    files = _latest("control_knee_extension*.json")
+    what = ("Closed-loop FES on a joint (`neuromech control-fes examples/configs/control_knee_extension.toml`): the "
+            "seated knee, 78.2 -> 60 -> 78.2 deg every 6 s (1 s ramp, 1.5 s hold, 1 s return) for 60 s, "
+            "quadriceps_human (3250 units) at 30 Hz, the plant the exact model on the skeleton with F_max 15 % lower "
+            "and fatigue 30 % faster than the controller's model, 1 deg noise on the measured angle. Goals: angle "
+            "RMSE <= 3 deg and <= half the open loop's; the controller's work per 0.5 s update (fatigue history + "
+            "MHE + NMPC, wall) median <= 0.15 and max <= 1 update period. The solves are bounded by iteration "
+            "caps only (the same config and seed give the same run); the caps' worst case: every cap's iterations "
+            "(both solves, the sqpmethod solve and its IPOPT retry) at the slowest and at the median pace per "
+            "iteration the run saw.")
+    cmd = ("python -m benchmarks.bench_control --config examples/configs/control_knee_extension.toml "
+           "--out benchmarks/control_knee_extension.json")
+    title = "Closed-loop FES on a joint (`benchmarks/bench_control.py --config`)"
+    if not files:
+        return _section(title, what, cmd, _none("python -m benchmarks.bench_control --config "
+                                                "examples/configs/control_knee_extension.toml"))
+    rows, where = [], []
+    for name in files:
+        d = _load(name)
+        caps = d.get("iteration_caps") or {}
+        cap_txt = "; ".join(f"{k} {'+'.join(str(v) for v in c.values())}" for k, c in caps.items())
+        rows.append([f"{d['duration_s']:g} s", str(d["n_updates"]), f"{d['closed_loop_rmse_deg']:.2f} deg",
+                     f"{d['open_loop_rmse_deg']:.2f} deg" if d["open_loop_rmse_deg"] is not None else "-",
+                     f"{1e3 * d['solve_time_median_s']:.1f} ms ({d['median_over_period']:.3f})",
+                     f"{1e3 * d['solve_time_max_s']:.0f} ms ({d['max_over_period']:.2f})",
+                     f"{d['failed_nmpc_solves']} / {d['failed_mhe_solves']}", cap_txt or "-",
+                     f"{d['nmpc_attempts_at_iteration_cap']} / {d['mhe_attempts_at_iteration_cap']}"
+                     if "nmpc_attempts_at_iteration_cap" in d else "-",
+                     f"{d['worst_case_over_period']:.2f} / {d['worst_case_median_pace_over_period']:.2f}"
+                     if d.get("worst_case_median_pace_over_period") is not None else "-",
+                     f"{d['command_wall_s']:.0f} s", _load_avg(d)])
+        where.append(f"* {_where(name, d)}; goals {d['goals']}")
+    body = where + [""] + _table(["simulated", "updates", "closed-loop RMSE", "open-loop RMSE",
+                                  "work per update, median (x period)", "max (x period)",
+                                  "failed solves (NMPC / MHE)", "iteration caps (sqp+ipopt)",
+                                  "attempts at a cap (NMPC / MHE)", "caps' worst case, slowest / median pace (x period)",
+                                  "command wall",
+                                  "load"], rows)
+    return _section(title, what, cmd, body)
+
+
 def estimation() -> list[str]:
     files = _latest("estimation_*.json")
     what = ("Wall time of the estimator call in one process, median of 3 runs (the truth simulated beforehand, "
@@ -381,8 +423,8 @@ def unrecorded() -> list[str]:
     return out + [""]
 
 
-SECTIONS = (forward, fatigue, ocp, control, estimation, coverage, batch, real_data, cross_level, paper_readings,
-            physiology, joint, unrecorded)
+SECTIONS = (forward, fatigue, ocp, control, control_joint, estimation, coverage, batch, real_data, cross_level,
+            paper_readings, physiology, joint, unrecorded)
 
 
 def markdown() -> str:

@@ -52,12 +52,9 @@ from .contraction import amplitude_limit
 from .control_model import ControlModel, FatigueHistory, StepResponse
 from .design import StimulationDesign
 from .mhe import Estimator
-from .mpc import Predictive
+from .mpc import Predictive, cap_report
 from .targets import Target
 
-#: Wall-time budgets of one solve, fractions of the update period (together < 1: an update never
-#: takes longer than the period it plans for, whatever the solver does).
-NMPC_BUDGET, MHE_BUDGET = 0.5, 0.3
 #: Step of the finite difference for the fatigue history's sensitivity to the rate factor s.
 DS = 1e-3
 
@@ -88,7 +85,7 @@ class LoopSettings:
     smoothness: float = 0.02
     least_stimulation: float = 1e-3
     max_groups: int = 40
-    max_iter: int = 100
+    max_iter: int = 30                   # sqpmethod's (or IPOPT's) iteration cap per solve (ocp.mpc.FALLBACK_MAX_ITER)
     solver: str = "sqp"                  # "sqp" (sqpmethod + qrqp) | "ipopt", both Gauss-Newton (ocp.mpc)
     sigma_theta: float = 0.03
     sigma_s: float = 0.05
@@ -288,12 +285,13 @@ class ClosedLoop:
         sigma_y = max(s.noise_std_N / np.sqrt(n_sample), 0.01 * self.force_ref_N)
         self.H = int(round(s.horizon_s / s.step_s))
         self.Nw = int(round(s.window_s / s.step_s))
-        # real time by construction: each solve has a wall-time budget (a fraction of the update
-        # period); one that runs out ends as Maximum_WallTime_Exceeded, a failed solve (fallback)
+        # bounded by iteration caps only (max_iter, the IPOPT fallback's too), never by wall time: the
+        # same config and seed give the same run whatever the machine's load; the caps are sized so
+        # that the worst case stays within the update period (docs/ocp.md; the summary measures it)
         self.mpc = Predictive(self.model, self.H, self.force_ref_N, s.smoothness, s.least_stimulation, s.max_iter,
-                              max_wall_s=NMPC_BUDGET * s.update_period_s, solver=s.solver)
+                              solver=s.solver)
         self.mhe = Estimator(self.model, self.Nw, self.force_ref_N, sigma_y, s.sigma_theta, s.sigma_s,
-                             max_iter=s.max_iter, max_wall_s=MHE_BUDGET * s.update_period_s, solver=s.solver)
+                             max_iter=s.max_iter, solver=s.solver)
 
     def target_means(self, k0: int, n: int) -> np.ndarray:
         """The target's mean over control steps k0..k0+n-1 (s.step_s each), from fine samples."""
@@ -322,6 +320,8 @@ class ClosedLoop:
             st.updates.append({"time_s": k * s.step_s, "nmpc_status": sol.status, "mhe_status": mhe_status,
                                "nmpc_s": sol.wall_s, "nmpc_iterations": sol.iterations, "mhe_s": wall_mhe,
                                "mhe_iterations": mhe_iter, "solve_s": wall_update, "theta": st.theta,
+                               "nmpc_attempts": list(self.mpc.solver.attempts),
+                               "mhe_attempts": list(self.mhe.solver.attempts) if k > 0 else [],
                                "s": st.s_fat, "predicted_N": None if pred is None else pred[:spu].tolist()})
             st.plan = np.concatenate([st.plan[spu:], np.full(spu, st.plan[-1])])   # the shifted plan: next guess
             if progress:
@@ -434,6 +434,7 @@ class ClosedLoop:
             "theta_final": float(theta_at[-1]), "s_final": float(s_at[-1]),
             "fatigue_plant_final": float(fat_plant[-1]), "fatigue_estimated_final": float(est_fatigue[-1]),
             "tabulate_s": self.response.tabulate_s,
+            **cap_report({"nmpc": self.mpc.solver, "mhe": self.mhe.solver}, updates, s.update_period_s),
         }
         return ClosedLoopResult(t, series, summary, s, updates)
 

@@ -45,9 +45,9 @@ Config (TOML; times s, forces N)::
     smoothness = 0.02
     least_stimulation = 1e-3
     max_groups = 40                    # fatigue states of the model
-    max_iter = 100                     # iterations per solve
+    max_iter = 30                      # iterations per solve (the IPOPT retry of a failed sqp one: 10 more)
     solver = "sqp"                     # sqp (sqpmethod + qrqp) | ipopt; Gauss-Newton Hessian (ocp.mpc);
-                                       #   ipopt's wall-time budget makes a run depend on the machine's load
+                                       #   iteration caps only, no wall-time limit: same config and seed, same run
     sigma_theta = 0.03                 # random-walk steps of the estimates per update
     sigma_s = 0.05
     [open_loop]
@@ -389,6 +389,12 @@ def _check_reachable(muscle, params, settings, target, warn) -> None:
             f"maximum and {settings.frequency_Hz:g} Hz; the controller tracks what is reachable")
 
 
+def _caps_text(sm: dict) -> str:
+    """The summary line's part on the iteration caps (the solves' only bound: ocp.mpc.cap_report)."""
+    return (f"{sm['nmpc_attempts_at_iteration_cap']} NMPC and {sm['mhe_attempts_at_iteration_cap']} MHE attempts "
+            f"at their iteration cap (the caps' worst case {sm['worst_case_over_period']:.2f} x the period)")
+
+
 def _say_joint(sm: dict, out, summary, plot, t0: float) -> None:
     """The joint run's summary line on stderr (and its warnings)."""
     if sm["updates_at_max_amplitude"]:
@@ -402,8 +408,8 @@ def _say_joint(sm: dict, out, summary, plot, t0: float) -> None:
     print(f"neuromech control-fes: closed-loop angle RMSE {sm['closed_loop_rmse_deg']:.2f} deg{ol_txt}; "
           f"{sm['n_updates']} updates, solve median {1e3 * sm['solve_time_median_s']:.0f} ms, max "
           f"{1e3 * sm['solve_time_max_s']:.0f} ms (update period {1e3 * sm['update_period_s']:.0f} ms), "
-          f"{sm['failed_nmpc_solves']} failed NMPC and {sm['failed_mhe_solves']} failed MHE solves; "
-          f"wall {time.perf_counter() - t0:.1f} s -> {written}{new_folders_note()}", file=sys.stderr)
+          f"{sm['failed_nmpc_solves']} failed NMPC and {sm['failed_mhe_solves']} failed MHE solves, "
+          f"{_caps_text(sm)}; wall {time.perf_counter() - t0:.1f} s -> {written}{new_folders_note()}", file=sys.stderr)
 
 
 def run(args) -> int:
@@ -458,6 +464,6 @@ def run(args) -> int:
     print(f"neuromech control-fes: closed-loop NRMSE {100 * sm['closed_loop_nrmse']:.2f} %{ol_txt}; "
           f"{sm['n_updates']} updates, solve median {1e3 * sm['solve_time_median_s']:.0f} ms, max "
           f"{1e3 * sm['solve_time_max_s']:.0f} ms (update period {1e3 * sm['update_period_s']:.0f} ms), "
-          f"{sm['failed_nmpc_solves']} failed NMPC and {sm['failed_mhe_solves']} failed MHE solves; "
-          f"wall {time.perf_counter() - t0:.1f} s -> {written}{new_folders_note()}", file=sys.stderr)
+          f"{sm['failed_nmpc_solves']} failed NMPC and {sm['failed_mhe_solves']} failed MHE solves, "
+          f"{_caps_text(sm)}; wall {time.perf_counter() - t0:.1f} s -> {written}{new_folders_note()}", file=sys.stderr)
     return 0

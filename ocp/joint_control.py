@@ -66,10 +66,10 @@ from neuromech.model.recruitment import Stimulation
 from neuromech.model.skeleton import Skeleton
 from neuromech.parameters import TYPES, Parameters
 
-from .closed_loop import MHE_BUDGET, NMPC_BUDGET, LoopSettings
+from .closed_loop import LoopSettings
 from .control_model import ControlModel, FatigueHistory
 from .joint_design import JointTarget
-from .mpc import FALLBACK_BUDGET, SolverChain, least_squares_solver
+from .mpc import SolverChain, cap_report
 
 #: Step of the finite difference of the fatigue history's sensitivity to s.
 DS = 1e-3
@@ -78,21 +78,8 @@ DS = 1e-3
 #: muscle) ended a fifth of the knee's sqpmethod solves at max_iter, with no better tracking.
 MHE_TOL = 1e-4
 NMPC_TOL = 1e-6
-#: IPOPT's iterations when it retries a failed sqpmethod solve (its wall-time budget bounds it):
-#: sqpmethod's own ``max_iter`` is kept small (it has no wall-time option), IPOPT's barrier needs more.
-FALLBACK_MAX_ITER = 100
 #: The floor of the angle's measurement sigma per step (rad): what the model gets wrong.
 MODEL_SIGMA_RAD = math.radians(0.3)
-
-
-def _chain(name: str, v, P, J, R, max_iter: int, tol: float, max_wall_s: float, warm: bool, solver: str) -> SolverChain:
-    """:class:`ocp.mpc.SolverChain` with the IPOPT fallback's own iteration cap
-    (:data:`FALLBACK_MAX_ITER`)."""
-    chain = SolverChain(name, v, P, J, R, max_iter, tol, max_wall_s, warm, solver)
-    if solver == "sqp":
-        chain.solvers[1] = ("ipopt", least_squares_solver(name + "_fallback", v, P, J, R, FALLBACK_MAX_ITER, tol,
-                                                          FALLBACK_BUDGET * max_wall_s, warm, "ipopt"))
-    return chain
 
 
 def _sx(f: ca.Function) -> ca.Function:
@@ -175,7 +162,7 @@ class JointPredictive:
     """The NMPC's NLP over ``n_steps`` (built once; module docstring)."""
 
     def __init__(self, model: JointControlModel, n_steps: int, q_ref_rad: float, w_smooth: float, w_amplitude: float,
-                 max_iter: int, max_wall_s: float, solver: str):
+                 max_iter: int, solver: str):
         self.model, self.H = model, int(n_steps)
         H, xm = self.H, model.x_max
         v, x0, p = ca.SX.sym("v", H), ca.SX.sym("x0", model.n_states), ca.SX.sym("p", 2)
@@ -186,8 +173,8 @@ class JointPredictive:
         R = ca.vertcat((Y - r) / (q_ref_rad * np.sqrt(H)), np.sqrt(w_smooth / H) * du)
         J = ca.sumsqr(R) + w_amplitude * ca.sum1(v) / H
         self._pred = ca.Function("predict", [x0, v, p], [Y])
-        self.solver = _chain("joint_nmpc", v, ca.vertcat(x0, p, r, u_prev), J, R, max_iter, NMPC_TOL, max_wall_s, True,
-                             solver)
+        self.solver = SolverChain("joint_nmpc", v, ca.vertcat(x0, p, r, u_prev), J, R, max_iter, NMPC_TOL, True,
+                                  solver)
         self._lam = None
 
     def solve(self, x0, p, r, u_prev: float, guess_u) -> Solution:
@@ -220,7 +207,7 @@ class JointEstimator:
     theta, s, q_0, qdot_0): the window's starting state and the parameters."""
 
     def __init__(self, model: JointControlModel, n_steps: int, force_ref_N: float, sigma_y_rad: float,
-                 settings: JointLoopSettings, q_range_rad, max_wall_s: float):
+                 settings: JointLoopSettings, q_range_rad):
         self.model, self.N = model, int(n_steps)
         G, N, s = model.force.n_groups, self.N, settings
         z, prior = ca.SX.sym("z", 5), ca.SX.sym("prior", 5)
@@ -238,7 +225,7 @@ class JointEstimator:
         lo, hi = q_range_rad
         self.lbx = [0.0, 0.2, 0.1, lo, -20.0]
         self.ubx = [10.0, 3.0, 10.0, hi, 20.0]
-        self.solver = _chain("joint_mhe", z, P, ca.sumsqr(R), R, s.max_iter, MHE_TOL, max_wall_s, False, s.solver)
+        self.solver = SolverChain("joint_mhe", z, P, ca.sumsqr(R), R, s.max_iter, MHE_TOL, False, s.solver)
 
     def solve(self, f_hist, jac, prior, y, u, mask) -> Estimate:
         """``prior`` = (F_0 N, theta, s, q_0 rad, qdot_0 rad/s)."""
@@ -429,10 +416,8 @@ class JointLoop:
         self.H = int(round(s.horizon_s / s.step_s))
         self.Nw = int(round(s.window_s / s.step_s))
         q_ref = max(target.range_rad, math.radians(1.0))
-        self.mpc = JointPredictive(model, self.H, q_ref, s.smoothness, s.least_stimulation, s.max_iter,
-                                   NMPC_BUDGET * s.update_period_s, s.solver)
-        self.mhe = JointEstimator(model, self.Nw, self.force_ref_N, sigma_y, s, plant.skeleton.q_range_rad[0],
-                                  MHE_BUDGET * s.update_period_s)
+        self.mpc = JointPredictive(model, self.H, q_ref, s.smoothness, s.least_stimulation, s.max_iter, s.solver)
+        self.mhe = JointEstimator(model, self.Nw, self.force_ref_N, sigma_y, s, plant.skeleton.q_range_rad[0])
 
     def target_means(self, k0: int, n: int, target=None) -> np.ndarray:
         s, fine = self.settings, 20
@@ -468,7 +453,7 @@ class JointLoop:
         for j in range(n_upd):
             k = j * spu
             t_up = time.perf_counter()
-            mhe_status, mhe_s = "none (no measurement yet)", 0.0
+            mhe_status, mhe_s, mhe_iter, mhe_attempts = "none (no measurement yet)", 0.0, 0, []
             if k > 0:
                 lo = k - self.Nw
                 pad, w0 = max(0, -lo), max(lo, 0)
@@ -477,7 +462,8 @@ class JointLoop:
                 mask = np.concatenate([np.zeros(pad), np.ones(k - w0)])
                 est = self.mhe.solve(hist.at(w0, s_fat), hist.jac(w0), (Fk[w0], theta, s_fat, qk[w0], qdk[w0]),
                                      y, u, mask)
-                mhe_status, mhe_s = est.status, est.wall_s
+                mhe_status, mhe_s, mhe_iter = est.status, est.wall_s, est.iterations
+                mhe_attempts = list(self.mhe.solver.attempts)
                 if est.success:
                     theta, s_fat = est.theta, est.s
                     Fk[k], qk[k], qdk[k] = est.x_end
@@ -510,8 +496,9 @@ class JointLoop:
             hist.extend(apply)
             th_at[k + 1:k + spu + 1], s_at[k + 1:k + spu + 1] = theta, s_fat
             updates.append({"time_s": k * s.step_s, "nmpc_status": sol.status, "mhe_status": mhe_status,
-                            "nmpc_s": sol.wall_s, "nmpc_iterations": sol.iterations, "mhe_s": mhe_s, "solve_s": solve_s,
-                            "theta": theta, "s": s_fat})
+                            "nmpc_s": sol.wall_s, "nmpc_iterations": sol.iterations, "mhe_s": mhe_s,
+                            "mhe_iterations": mhe_iter, "solve_s": solve_s, "theta": theta, "s": s_fat,
+                            "nmpc_attempts": list(self.mpc.solver.attempts), "mhe_attempts": mhe_attempts})
             plan = np.concatenate([plan[spu:], np.full(spu, plan[-1])])
             if progress:
                 progress(j + 1, n_upd)
@@ -556,6 +543,7 @@ class JointLoop:
             "plant_method": "the exact model on the skeleton (simulate_joint, kernel), re-run from rest with the "
                             "whole applied history every update",
             "reach": self.reach,
+            **cap_report({"nmpc": self.mpc.solver, "mhe": self.mhe.solver}, updates, s.update_period_s),
         }
         return JointLoopResult(t, series, summary, jn, updates)
 

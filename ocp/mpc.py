@@ -13,11 +13,13 @@ y_k is the step's mean measured force predicted by :class:`ocp.control_model.Con
 chained over the horizon (single shooting: the H amplitudes are the only variables, the model's
 step function is expanded to SX). Gauss-Newton Hessian (:func:`gauss_newton`); CasADi's
 ``sqpmethod`` with ``qrqp`` (default), retried once by IPOPT when it fails (:class:`SolverChain`),
-or IPOPT alone with a wall-time budget; the status of every solve is returned, never hidden
+or IPOPT alone; every solve is bounded by iteration caps only, never by wall time, so a run does
+not depend on the machine's load; the status of every solve is returned, never hidden
 (docs/ocp.md has the measured times of both).
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -57,14 +59,16 @@ def gauss_newton(v, p, R, n_g: int = 0, triu: bool = True) -> ca.Function:
 SOLVER = "sqp"
 
 
-def least_squares_solver(name: str, v, p, f, R, max_iter: int, tol: float, max_wall_s: float, warm: bool = False,
+def least_squares_solver(name: str, v, p, f, R, max_iter: int, tol: float, warm: bool = False,
                          solver: str | None = None) -> ca.Function:
-    """``nlpsol`` for min f(v; p) = sum(R^2) + (linear terms) over box bounds, Gauss-Newton Hessian."""
+    """``nlpsol`` for min f(v; p) = sum(R^2) + (linear terms) over box bounds, Gauss-Newton Hessian.
+    Bounded by ``max_iter`` alone: no wall-time limit (IPOPT's ``max_wall_time`` would make the
+    result depend on the machine's load)."""
     solver = solver or SOLVER
     hess = gauss_newton(v, p, R, triu=solver == "ipopt")
     if solver == "ipopt":
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter),
-                "ipopt.tol": tol, "ipopt.max_wall_time": float(max_wall_s), "hess_lag": hess}
+                "ipopt.tol": tol, "hess_lag": hess}
         if warm:
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,
                          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
@@ -75,42 +79,110 @@ def least_squares_solver(name: str, v, p, f, R, max_iter: int, tol: float, max_w
     return ca.nlpsol(name, "sqpmethod", {"x": v, "p": p, "f": f}, opts)
 
 
-#: With ``sqp``, a solve that fails is retried once by IPOPT (warm-started, its own wall-time budget,
-#: this fraction of ``max_wall_s``): measured at an unreachable target (30 % of the fresh maximum),
-#: sqpmethod alone ended 11 of 120 NMPC solves at max_iter while the bound was active.
-FALLBACK_BUDGET = 0.6
+#: IPOPT's iterations when it retries a failed sqpmethod solve. With sqpmethod's ``max_iter`` (30 by
+#: default, ``controller.max_iter``) the only bound of a solve: no wall-time limit, so the same
+#: config and seed give the same run whatever the machine's load. Sized so that the worst case
+#: (both of an update's solves at both caps) stays within the 0.5 s update period at this 2-core
+#: machine's usual load (docs/ocp.md, "Why the solver"; the summary's ``worst_case_update_s``
+#: estimates it for each run). The retry rescues a solve that sqpmethod nearly had; one that needs
+#: more counts as failed (the previous plan or estimates kept).
+FALLBACK_MAX_ITER = 10
+#: IPOPT's statuses and sqpmethod's for a solve that ended at its iteration cap.
+AT_CAP = ("Maximum_Iterations_Exceeded",)
+
+
+def at_cap(status: str) -> int:
+    """How many of a :class:`SolverChain` status's attempts ended at their iteration cap."""
+    return sum(part.split(" (")[0] in AT_CAP for part in status.split(" -> "))
 
 
 class SolverChain:
     """``nlpsol``s tried in turn until one succeeds: (sqp, then IPOPT) or IPOPT alone. ``__call__``
-    returns (the output of the last one tried, status text, success, iterations in all)."""
+    returns (the output of the last one tried, status text, success, iterations in all).
 
-    def __init__(self, name: str, v, p, f, R, max_iter: int, tol: float, max_wall_s: float, warm: bool,
-                 solver: str | None):
+    With ``sqp``, a solve that fails is retried once by IPOPT (warm-started, ``fallback_max_iter``
+    iterations, default :data:`FALLBACK_MAX_ITER`): measured at an unreachable target (30 % of the
+    fresh maximum), sqpmethod alone ended 11 of 120 NMPC solves at max_iter while the bound was
+    active. The worst case of a solve is both caps' iterations: what the caller sizes to its update
+    period."""
+
+    def __init__(self, name: str, v, p, f, R, max_iter: int, tol: float, warm: bool, solver: str | None,
+                 fallback_max_iter: int | None = None):
         solver = solver or SOLVER
-        self.solvers = [(solver, least_squares_solver(name, v, p, f, R, max_iter, tol, max_wall_s, warm, solver))]
+        self.solvers = [(solver, least_squares_solver(name, v, p, f, R, max_iter, tol, warm, solver))]
+        self.caps = {solver: int(max_iter)}
         if solver == "sqp":
-            self.solvers.append(("ipopt", least_squares_solver(name + "_fallback", v, p, f, R, max_iter, tol,
-                                                               FALLBACK_BUDGET * max_wall_s, warm, "ipopt")))
+            fb = FALLBACK_MAX_ITER if fallback_max_iter is None else fallback_max_iter
+            self.solvers.append(("ipopt", least_squares_solver(name + "_fallback", v, p, f, R, fb, tol, warm,
+                                                               "ipopt")))
+            self.caps["ipopt"] = int(fb)
+        #: the last call's attempts: (solver, iterations, wall s) each (measured, never used to stop one)
+        self.attempts: list[tuple[str, int, float]] = []
 
     def __call__(self, **args):
         statuses, iters = [], 0
+        self.attempts = []
         for name, sol in self.solvers:
+            t0 = time.perf_counter()
             out = sol(**args)
+            wall = time.perf_counter() - t0
             st = sol.stats()
-            iters += int(st.get("iter_count", 0))
+            n = int(st.get("iter_count", 0))
+            iters += n
+            self.attempts.append((name, n, wall))
             statuses.append(st["return_status"] + (f" ({name})" if statuses else ""))
             if st["return_status"] in SUCCESS:
                 return out, " -> ".join(statuses), True, iters
         return out, " -> ".join(statuses), False, iters
 
 
+#: The fewest iterations of an attempt whose wall time per iteration :func:`cap_report` takes as
+#: the solver's pace (when a solver has none that long, all of its attempts count).
+PACE_MIN_ITER = 5
+
+
+def cap_report(chains: dict, updates: list[dict], period_s: float) -> dict:
+    """The summary's iteration-cap fields of a closed loop: per solver chain (``chains``: name ->
+    :class:`SolverChain`; ``updates`` carry ``<name>_status`` and ``<name>_attempts``), the caps, the
+    attempts that ended at a cap, the slowest wall time per iteration seen, and the worst case it
+    gives (every cap's iterations at that pace, plus the slowest rest of an update) against the
+    update period: an estimate of the slowest update the caps allow at this run's load; and the
+    same at the median pace. Measured only: no solve is stopped by wall time."""
+    out: dict = {"iteration_caps": {k: dict(c.caps) for k, c in chains.items()}}
+    worst = worst_median = 0.0
+    for k, c in chains.items():
+        out[f"{k}_attempts_at_iteration_cap"] = sum(at_cap(u[f"{k}_status"]) for u in updates)
+        attempts = [a for u in updates for a in u.get(f"{k}_attempts", ()) if a[1] > 0]
+        pace, pace_median = {}, {}
+        for name in c.caps:
+            mine = [(n, wall) for who, n, wall in attempts if who == name]
+            # the pace of long attempts (a short one's is mostly its call's overhead)
+            long = [wall / n for n, wall in mine if n >= PACE_MIN_ITER] or [wall / n for n, wall in mine]
+            if long:
+                pace[name], pace_median[name] = max(long), float(np.median(long))
+        out[f"{k}_iteration_time_max_s"] = pace
+        out[f"{k}_iteration_time_median_s"] = pace_median
+        out[f"{k}_iterations_max"] = {name: max((n for who, n, _ in attempts if who == name), default=0)
+                                      for name in c.caps}
+        # a solver the run never called (the retry, when nothing failed) at its chain's slowest pace
+        worst += sum(cap * pace.get(name, max(pace.values(), default=0.0)) for name, cap in c.caps.items())
+        worst_median += sum(cap * pace_median.get(name, max(pace_median.values(), default=0.0))
+                            for name, cap in c.caps.items())
+    rests = [u["solve_s"] - sum(u.get(f"{k}_s", 0.0) for k in chains) for u in updates]
+    rest = max(max(rests, default=0.0), 0.0)
+    out["worst_case_update_s"] = worst + rest
+    out["worst_case_over_period"] = out["worst_case_update_s"] / period_s
+    # the same at the median pace (and the median rest): what the caps allow at the run's usual speed
+    out["worst_case_median_pace_s"] = worst_median + (max(float(np.median(rests)), 0.0) if rests else 0.0)
+    out["worst_case_median_pace_over_period"] = out["worst_case_median_pace_s"] / period_s
+    return out
+
+
 class Predictive:
     """The NMPC's NLP for ``model`` over ``n_steps`` steps (built once)."""
 
     def __init__(self, model: ControlModel, n_steps: int, force_ref_N: float, w_smooth: float = 0.02,
-                 w_amplitude: float = 1e-3, max_iter: int = 100, tol: float = TOL, max_wall_s: float = 1e20,
-                 solver: str | None = None):
+                 w_amplitude: float = 1e-3, max_iter: int = 100, tol: float = TOL, solver: str | None = None):
         self.model, self.H = model, int(n_steps)
         H, xm = self.H, model.x_max
         v = ca.SX.sym("v", H)                      # u / x_max
@@ -126,12 +198,10 @@ class Predictive:
         J = ca.sumsqr(R) + w_amplitude * ca.sum1(v) / H
         self._pred = ca.Function("predict", [x0, v, p], [Y])
         P = ca.vertcat(x0, p, r, u_prev)
-        self.solver = SolverChain("nmpc", v, P, J, R, max_iter, tol, max_wall_s, True, solver)
+        self.solver = SolverChain("nmpc", v, P, J, R, max_iter, tol, True, solver)
         self._lam = None
 
     def solve(self, x0: np.ndarray, p: np.ndarray, r: np.ndarray, u_prev: float, guess_u: np.ndarray) -> Solution:
-        import time
-
         xm = self.model.x_max
         P = np.concatenate([x0, p, r, [u_prev]])
         args = dict(x0=np.clip(guess_u / xm, 0.0, 1.0), p=P, lbx=0.0, ubx=1.0)

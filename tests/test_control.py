@@ -13,11 +13,11 @@ from neuromech.errors import InputError
 from neuromech.metrics import nrmse
 from neuromech.model.recruitment import Stimulation
 from neuromech.engine.simulate import simulate
+from ocp.mpc import FALLBACK_MAX_ITER
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "configs" / "control_fes_quadriceps.toml"
 # a short version of the example: 4 s periods (0.5 s rise, 1 s hold, 0.5 s fall, 2 s off), two of them;
-# sqpmethod allowed 300 iterations, so that no solve needs the IPOPT retry, whose wall-time budget
-# makes its outcome depend on the machine's load (one of the 16 did at 100 iterations)
+# sqpmethod allowed 300 iterations, so that no solve needs the IPOPT retry (one of the 16 did at 100)
 SHORT = ["duration_s=8", "target.rise_s=0.5", "target.hold_s=1.0", "target.fall_s=0.5", "target.duration_s=4.0",
          "controller.max_iter=300"]
 
@@ -88,6 +88,24 @@ def test_same_seed_same_run_and_the_noise_is_the_seeds():
     assert np.array_equal(ra.series["force_N"][:100], rc.series["force_N"][:100])   # before any feedback
 
 
+def test_the_ipopt_fallback_at_its_cap_gives_the_same_run_twice():
+    """The solves are bounded by iteration caps only: with sqpmethod allowed 2 iterations every
+    solve goes on to the IPOPT fallback (10 iterations), some to its cap too, and two runs still
+    agree bit for bit; the summary counts the attempts at a cap and estimates the caps' worst case."""
+    sets = ["duration_s=1.5", "controller.horizon_s=1.0", "controller.max_iter=2"]
+    runs = [ocp.closed_loop_from_config(EXAMPLE, sets, warn=lambda m: None)[0].run() for _ in range(2)]
+    ra, rb = runs
+    for k in ra.COLUMNS:
+        assert np.array_equal(ra.series[k], rb.series[k]), k
+    s = ra.summary
+    assert s["iteration_caps"] == {"nmpc": {"sqp": 2, "ipopt": FALLBACK_MAX_ITER},
+                                   "mhe": {"sqp": 2, "ipopt": FALLBACK_MAX_ITER}}
+    assert s["nmpc_attempts_at_iteration_cap"] == rb.summary["nmpc_attempts_at_iteration_cap"] > 0
+    assert s["solver_statuses"] == rb.summary["solver_statuses"]
+    assert any("(ipopt)" in k for k in s["solver_statuses"])
+    assert s["worst_case_update_s"] > 0
+
+
 def test_ipopt_solver_option_runs_and_reports_ipopt_statuses():
     loop, _ = ocp.closed_loop_from_config(EXAMPLE, ["duration_s=1", "controller.horizon_s=1.0",
                                                     "controller.solver=\"ipopt\""])
@@ -111,8 +129,10 @@ def test_pulse_width_control(tmp_path):
 
 def test_a_failed_solve_applies_the_shifted_previous_plan():
     warnings = []
+    # IPOPT alone (sqp's retry has its own cap, ocp.mpc.FALLBACK_MAX_ITER), no iteration: every solve fails
     loop, _ = ocp.closed_loop_from_config(EXAMPLE, ["duration_s=1.5", "controller.horizon_s=1.5",
-                                                    "controller.max_iter=0"], warn=warnings.append)
+                                                    "controller.max_iter=0", 'controller.solver="ipopt"'],
+                                          warn=warnings.append)
     res = loop.run()
     s = res.summary
     assert s["failed_nmpc_solves"] == 3 and s["failed_mhe_solves"] == 2

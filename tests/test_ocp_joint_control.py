@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from neuromech.cli import main
+from ocp.mpc import FALLBACK_MAX_ITER
 
 CONFIG = """description = "pendulum knee, closed loop"
 preset = "quadriceps"
@@ -69,6 +70,29 @@ def test_the_closed_loop_on_the_pendulum_tracks_and_beats_the_open_loop(tmp_path
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape[0] == 6000
     assert np.degrees(data[:, 2]).max() > 15.0           # the limb moves
+
+
+def test_two_runs_give_the_same_bytes_even_through_the_ipopt_fallback(tmp_path):
+    """Same config and seed, same CSV bit for bit: the solves are bounded by iteration caps only
+    (no wall-time limit). sqpmethod allowed 2 iterations, so most solves go on to the IPOPT
+    fallback, some to its cap too; the run's summary counts them."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(CONFIG.replace("duration_s = 6.0", "duration_s = 2.0", 1)
+                   .replace("[controller]", "[open_loop]\nenabled = false\n[controller]")
+                   .replace("max_groups = 20", "max_groups = 20\nmax_iter = 2"))
+    runs = []
+    for name in ("a", "b"):
+        out, summ = tmp_path / f"{name}.csv", tmp_path / f"{name}.json"
+        assert main(["control-fes", str(cfg), "-o", str(out), "--summary", str(summ), "--quiet"]) == 0
+        runs.append((out.read_bytes(), json.loads(summ.read_text())))
+    (a, sa), (b, sb) = runs
+    assert a == b
+    assert sa["nmpc_attempts_at_iteration_cap"] > 0 and sa["iteration_caps"]["nmpc"] == {"sqp": 2, "ipopt": FALLBACK_MAX_ITER}
+    assert any("(ipopt)" in k for k in sa["solver_statuses"])
+    for k in ("solver_statuses", "failed_nmpc_solves", "failed_mhe_solves", "closed_loop_rmse_deg",
+              "nmpc_attempts_at_iteration_cap", "mhe_attempts_at_iteration_cap", "theta_final", "s_final"):
+        assert sa[k] == sb[k], k
+    assert sa["worst_case_update_s"] > 0 and "Maximum_WallTime_Exceeded" not in json.dumps(sa)
 
 
 def test_an_added_load_on_the_plant_only_weighs_on_the_limb():

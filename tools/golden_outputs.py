@@ -294,14 +294,12 @@ def build_jobs(repo: Path) -> list[Job]:
         Job("control-fes-sqp", [nm("control-fes", cfg + "control_fes_quadriceps.toml", "-o", "out/control.csv",
                                    "--summary", "out/control.json", "--plot", "out/control.png",
                                    "--set", 'controller.solver="sqp"')],
-            # sqp is the config's default, set explicitly: sqp runs are bit-identical (docs/ocp.md).
-            # Found while freezing (2 cores, load 5-12, four runs): the MHE of update 23 fails with
-            # sqp and its IPOPT fallback is cut by its wall-time budget (0.6 x 0.3 x 0.5 s = 90 ms,
-            # ocp/mpc.py FALLBACK_BUDGET) every time; a failed estimate is discarded, so the runs
-            # gave the same bytes, but on a faster or idler machine that solve may finish in time
-            # and change the run from t = 11.5 s on. Kept (identical at this machine's loads).
-            caveat=("Maximum_WallTime_Exceeded", "an IPOPT fallback solve was cut by its wall-time budget in the "
-                    "baseline or the rerun (see stderr): control-fes then depends on the machine's load")),
+            # sqp is the config's default, set explicitly. The solves are bounded by iteration caps
+            # only (no wall-time limit, docs/ocp.md), so a run does not depend on the machine's load;
+            # a baseline frozen while the IPOPT fallback had a wall-time budget may differ from a
+            # rerun where that budget cut a solve (its stderr then says Maximum_WallTime_Exceeded).
+            caveat=("Maximum_WallTime_Exceeded", "the baseline was frozen while an IPOPT fallback solve was cut by "
+                    "a wall-time budget (see stderr): refreeze control-fes")),
         # the README's identify, on the record of the job simulate-fes_protocol
         Job("identify", [nm("identify", "{job:simulate-fes_protocol}/fes.csv", "--muscle", cfg + "fes_protocol.toml",
                             "--params", "F_max,c1,c2,c3", "--start", "F_max=700,c1=1.0,c2=10,c3=0.9",
