@@ -324,10 +324,9 @@ def build_joint_design(raw: dict, base_dir: str | os.PathLike = "."):
     ``[pulses]`` (n_pulses, frequency_Hz, onset_s, the fixed stimulus), ``[decision] variables =
     ["intensity"]`` or ``["pulse_width"]``, ``[objective]`` (tracking, charge, smoothness),
     ``[bounds]`` (intensity_mA or pulse_width_us), ``[solver]``."""
-    import neuromech as nm
     from neuromech.cli.joint_config import angles_rad, load_model
 
-    from .joint_design import DesignMuscle, JointDesign, joint_target_from_spec
+    from .joint_design import JointDesign, joint_target_from_spec
 
     base = Path(base_dir).resolve()
     raw, sec = config_sections(raw, JOINT_TOP_KEYS, {"joint": ("model", "q0_deg", "muscles"),
@@ -344,27 +343,7 @@ def build_joint_design(raw: dict, base_dir: str | os.PathLike = "."):
     if not mus:
         raise InputError("joint.muscles", "none", "one table per muscle: [joint.muscles.NAME]")
     own = {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw}
-    muscles = []
-    for name, m in mus.items():
-        where = f"joint.muscles.{name}"
-        m = expect_table(where, m)
-        check_keys(where, m, JOINT_MUSCLE_KEYS)
-        path = m.get("path", name)
-        if not isinstance(path, str):
-            raise InputError(f"{where}.path", f"{path!r}", "the name of a muscle path of the model")
-        rest = angles_rad(f"{where}.rest_deg", m.get("rest_deg"), sk.nq)
-        inp = m.get("input")
-        if inp is not None and inp != "none":
-            raise InputError(f"{where}.input", f"{inp!r}", '"none" (a silent muscle), or absent (its stimulus is designed)')
-        mine = {k: m[k] for k in ("preset", "preset_file", "parameters") if k in m}
-        if "parameters" in mine and not ("preset" in mine or "preset_file" in mine):
-            raise InputError(f"{where}.parameters", "without the muscle's own preset",
-                             "preset (or preset_file) and parameters together, or neither (the config's)")
-        try:
-            params, _ = parameters_from_config(mine if mine else own, base)
-        except InputError as e:
-            raise InputError(where, str(e)) from None
-        muscles.append(DesignMuscle(name, path, nm.Muscle.from_parameters(params), params, tuple(rest), inp is None))
+    muscles = joint_muscles(mus, sk, base, own)
     target = joint_target_from_spec(expect_table("target", raw["target"]), base, float(q0[0]), sk.q_names[0])
     train, time_s, fixed = _config_pulses(raw["pulses"])
     if time_s is not None:
@@ -382,6 +361,50 @@ def build_joint_design(raw: dict, base_dir: str | os.PathLike = "."):
                        intensity_mA=fixed.get("intensity_mA"), pulse_width_us=fixed.get("pulse_width_us"),
                        horizon_s=horizon, solver=_config_solver(raw))
 
+
+
+def joint_muscles(mus: dict, skeleton, base_dir: str | os.PathLike, own: dict,
+                  designed_keys: tuple = JOINT_MUSCLE_KEYS) -> list:
+    """The :class:`ocp.joint_design.DesignMuscle` of a ``[joint.muscles]`` table: one per
+    ``[joint.muscles.NAME]`` (``path``, ``rest_deg``, its own ``preset`` / ``preset_file`` and
+    ``parameters``, ``input = "none"`` for a silent muscle, every other one's stimulus designed);
+    a muscle without its own preset takes the config's (``own``: the config's keys read by
+    :func:`neuromech.cli.config.parameters_from_config`). ``designed_keys``: the keys a designed
+    muscle may have (a command whose designed muscle takes the config's parameters allows
+    fewer)."""
+    import neuromech as nm
+    from neuromech.cli.joint_config import angles_rad
+
+    from .joint_design import DesignMuscle
+
+    base = Path(base_dir).resolve()
+    muscles = []
+    for name, m in mus.items():
+        where = f"joint.muscles.{name}"
+        m = expect_table(where, m)
+        check_keys(where, m, JOINT_MUSCLE_KEYS)
+        inp = m.get("input")
+        if inp is not None and inp != "none":
+            raise InputError(f"{where}.input", f"{inp!r}", '"none" (a silent muscle), or absent (its stimulus is designed)')
+        if inp is None:
+            for k in m:
+                if k not in designed_keys:
+                    raise InputError(f"{where}.{k}", "not for the stimulated muscle",
+                                     ", ".join(designed_keys) + ' (or input = "none": a silent muscle)')
+        path = m.get("path", name)
+        if not isinstance(path, str):
+            raise InputError(f"{where}.path", f"{path!r}", "the name of a muscle path of the model")
+        rest = angles_rad(f"{where}.rest_deg", m.get("rest_deg"), skeleton.nq)
+        mine = {k: m[k] for k in ("preset", "preset_file", "parameters") if k in m}
+        if "parameters" in mine and not ("preset" in mine or "preset_file" in mine):
+            raise InputError(f"{where}.parameters", "without the muscle's own preset",
+                             "preset (or preset_file) and parameters together, or neither (the config's)")
+        try:
+            params, _ = parameters_from_config(mine if mine else own, base)
+        except InputError as e:
+            raise InputError(where, str(e)) from None
+        muscles.append(DesignMuscle(name, path, nm.Muscle.from_parameters(params), params, tuple(rest), inp is None))
+    return muscles
 
 def joint_inputs(raw: dict, base_dir: str | os.PathLike) -> dict:
     """The files a joint design config reads (the outputs must not overwrite them)."""

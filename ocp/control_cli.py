@@ -55,7 +55,8 @@ Config (TOML; times s, forces N)::
     [output]
     output_dt_s = 1e-3
 
-With a ``[joint]`` section (``model``, ``q0_deg``, one ``[joint.muscles.NAME]`` with ``rest_deg``)
+With a ``[joint]`` section (``model``, ``q0_deg``, one ``[joint.muscles.NAME]`` with ``rest_deg``, the
+stimulated muscle; any other ``input = "none"``, silent on the plant, with its own ``preset``)
 the target is an angle (design-fes on a joint's shapes, ``repeat``), the plant the exact model on
 the skeleton, ``[plant] noise_std_deg`` the noise on the measured angle and ``[controller]
 sub_steps`` the skeleton's steps per control step, ``[plant] added_load_fraction`` a load the
@@ -77,7 +78,7 @@ from neuromech.cli.outputs import (check_distinct_outputs, check_output, check_s
 from neuromech.cli.config import expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError, check_int, finite_real
 
-from .cli import apply_sets, config_sections, joint_inputs, optional_outputs, read_command_config
+from .cli import apply_sets, config_sections, joint_inputs, joint_muscles, optional_outputs, read_command_config
 
 TOP_KEYS = ("description", "preset", "preset_file", "duration_s", "parameters", "fatigue", "plant", "target",
             "stimulation", "controller", "open_loop", "output", "joint")
@@ -273,8 +274,9 @@ def _duration_and_parameters(raw: dict, base: Path):
 
 def build_joint_loop(raw: dict, base: Path, warn=None):
     """(JointLoop, open-loop settings with the design, nominal params) from a parsed config with a
-    ``[joint]`` section (one stimulated muscle on a one-coordinate skeleton, the target an angle
-    as design-fes on a joint: :func:`ocp.joint_design.joint_target_from_spec` with ``repeat``):
+    ``[joint]`` section (one stimulated muscle, any other silent with input = "none", on a
+    one-coordinate skeleton, the target an angle as design-fes on a joint:
+    :func:`ocp.joint_design.joint_target_from_spec` with ``repeat``):
     every check, no run. The reach of the target is checked by a
     :class:`ocp.joint_design.JointDesign` on the nominal fresh model over one target period (the
     open-loop baseline's design); an unreachable target is said with the best reachable angle and
@@ -304,18 +306,18 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
         raise InputError("joint.q0_deg", f"{np.degrees(q0).tolist()} deg",
                          f"[{np.degrees(lo):.4g}, {np.degrees(hi):.4g}] deg (the model's range)")
     mus = expect_table("joint.muscles", jt.get("muscles", {}))
-    if len(mus) != 1:
-        raise InputError("joint.muscles", f"{len(mus)} muscles", "one [joint.muscles.NAME] table (the stimulated muscle)")
-    name, m = next(iter(mus.items()))
-    m = expect_table(f"joint.muscles.{name}", m)
-    for k in m:
-        if k not in ("path", "rest_deg"):
-            raise InputError(f"joint.muscles.{name}.{k}", "unknown key", "path, rest_deg")
-    path = m.get("path", name)
-    if path not in sk.muscle_names:
-        raise InputError(f"joint.muscles.{name}.path", f"{path!r} is not a muscle of {sk.source}",
-                         ", ".join(sk.muscle_names))
-    rest = tuple(float(x) for x in angles_rad(f"joint.muscles.{name}.rest_deg", m.get("rest_deg"), sk.nq))
+    jms = joint_muscles(mus, sk, base, {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw},
+                        designed_keys=("path", "rest_deg"))
+    if sum(m.designed for m in jms) != 1:
+        raise InputError("joint.muscles", f"{sum(m.designed for m in jms)} stimulated muscles",
+                         'one [joint.muscles.NAME] stimulated (the config\'s preset), the others input = "none"')
+    for m in jms:
+        if m.path not in sk.muscle_names:
+            raise InputError(f"joint.muscles.{m.name}.path", f"{m.path!r} is not a muscle of {sk.source}",
+                             ", ".join(sk.muscle_names))
+    stim = next(m for m in jms if m.designed)
+    silent = [m for m in jms if not m.designed]
+    name, path, rest = stim.name, stim.path, tuple(float(x) for x in stim.rest_q_rad)
     plant_params = _plant_parameters(params, sec["plant"])
     muscle = nm.Muscle.from_parameters(params)
     plant_muscle = nm.Muscle.from_parameters(plant_params)
@@ -342,7 +344,7 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
     n_pulses = int(np.floor(span * f + 1e-9))
     with warnings.catch_warnings(record=True):   # the reach: said once, below
         warnings.simplefilter("always", NeuromechWarning)
-        design = JointDesign(sk, [DesignMuscle(name, path, muscle, nominal_fresh, rest)], one, q0,
+        design = JointDesign(sk, [DesignMuscle(name, path, muscle, nominal_fresh, rest)] + silent, one, q0,
                              train=PulseTrain(n_pulses, f, 0.0), objective={"tracking": 1.0, "smoothness": 1e-2},
                              amplitude="intensity", pulse_width_us=settings.pulse_width_us)
     reach = design.reach
@@ -356,11 +358,12 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
     force = ControlModel(muscle, params, response, settings.step_s, "intensity", settings.max_groups)
     grid = np.radians(reach["grid_deg"])
     R = np.array([float(np.asarray(sk.moment_arm(q)).ravel()[sk.muscle_names.index(path)]) for q in grid])
-    static = np.asarray(reach["max_torque_N_m"]) + np.asarray(reach["min_torque_N_m"])   # one muscle: its signed torque
+    static = np.asarray(reach["max_torque_N_m"]) + np.asarray(reach["min_torque_N_m"])   # the stimulated muscle's signed torque
     ratio = static / (R * float(response.F_N[-1]))
     model = JointControlModel(force, sk, path, grid, ratio, settings.sub_steps)
     load = _num(sec["plant"], "plant", "added_load_fraction", -0.9, 10.0) if "added_load_fraction" in sec["plant"] else 0.0
-    plant = JointPlant(sk, path, plant_muscle, plant_params, rest, q0, settings, name, added_load_fraction=load)
+    plant = JointPlant(sk, path, plant_muscle, plant_params, rest, q0, settings, name, added_load_fraction=load,
+                       silent=silent)
     loop = JointLoop(plant, model, target, settings, float(q0[0]), tracked=tracked, reach=reach, warn=warn)
     ol = expect_table("open_loop", sec["open_loop"]).get("enabled", True)
     if not isinstance(ol, bool):

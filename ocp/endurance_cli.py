@@ -52,11 +52,12 @@ of the designed and baseline schedules on the exact joint model, every solve's I
     preset = "quadriceps_human"
     [fatigue]
     enabled = true
-    [joint]                            # as a joint simulation's: one muscle, its stimulus designed
+    [joint]                            # as a joint simulation's: one muscle's stimulus designed
     model = "knee"
     q0_deg = [78.2]
-    [joint.muscles.quadriceps]
+    [joint.muscles.quadriceps]         # designed: path, rest_deg (the config's preset and fatigue)
     rest_deg = [60.0]
+    # [joint.muscles.triceps]          # others silent: input = "none"; preset/preset_file/parameters: its own
     [protocol]
     on_s = 5.0
     off_s = 5.0
@@ -79,13 +80,14 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from neuromech.cli.outputs import (check_distinct_outputs, check_output, check_stem_output, commit_outputs, new_folders_note)
-from neuromech.cli.config import parameters_from_config, path_values
+from neuromech.cli.config import expect_table, parameters_from_config, path_values
 from neuromech.errors import InputError
 
-from .cli import config_sections, optional_outputs, read_command_config
+from .cli import config_sections, joint_inputs, joint_muscles, optional_outputs, read_command_config
 
 TOP_KEYS = ("description", "preset", "preset_file", "parameters", "fatigue", "protocol", "target", "decision",
             "bounds", "solver", "baseline")
@@ -182,14 +184,14 @@ def _isometric_kw(sec: dict, amplitude: str) -> dict:
 
 def build_joint_endurance(raw: dict, base_dir: str | os.PathLike = "."):
     """A checked :class:`ocp.joint_endurance.JointEnduranceDesign` from a parsed config with a
-    ``[joint]`` section (one muscle, its stimulus designed; the reach check runs here)."""
+    ``[joint]`` section (one muscle's stimulus designed, any other silent with input = "none"; the
+    reach check runs here)."""
     import math
 
     import neuromech as nm
     from neuromech.cli.joint_config import angles_rad, load_model
 
     from .contraction import Protocol
-    from .joint_design import DesignMuscle
     from .joint_endurance import JointEnduranceDesign
 
     base = Path(base_dir).resolve()
@@ -200,14 +202,14 @@ def build_joint_endurance(raw: dict, base_dir: str | os.PathLike = "."):
     params, _ = parameters_from_config(raw, base)
     sk = load_model(jt["model"], base)
     q0 = angles_rad("joint.q0_deg", jt.get("q0_deg"), sk.nq)
-    mus = jt.get("muscles")
-    if not isinstance(mus, dict) or len(mus) != 1:
-        raise InputError("joint.muscles", f"{mus!r}", "one table [joint.muscles.NAME] (one designed muscle)")
-    (name, m), = mus.items()
-    if not isinstance(m, dict) or not set(m) <= {"path", "rest_deg"}:
-        raise InputError(f"joint.muscles.{name}", f"{m!r}", "a table of path, rest_deg (the config's own muscle)")
-    rest = angles_rad(f"joint.muscles.{name}.rest_deg", m.get("rest_deg"), sk.nq)
-    muscle = DesignMuscle(name, m.get("path", name), nm.Muscle.from_parameters(params), params, tuple(rest))
+    mus = expect_table("joint.muscles", jt.get("muscles", {}))
+    muscles = joint_muscles(mus, sk, base, {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw},
+                            designed_keys=("path", "rest_deg"))
+    if sum(m.designed for m in muscles) != 1:
+        raise InputError("joint.muscles", f"{sum(m.designed for m in muscles)} stimulated muscles",
+                         'one [joint.muscles.NAME] designed (the config\'s preset), the others input = "none"')
+    # the designed muscle: the config's parameters with its [fatigue]
+    muscles = [replace(m, muscle=nm.Muscle.from_parameters(params), params=params) if m.designed else m for m in muscles]
     pr = sec["protocol"]
     protocol = Protocol(**{k: _num(pr, "protocol", k) for k in pr if k != "ramp_s"})
     t = sec["target"]
@@ -226,7 +228,7 @@ def build_joint_endurance(raw: dict, base_dir: str | os.PathLike = "."):
         kw["baseline_grid"] = bl["grid"]
     if "frequencies_Hz" in bl:
         kw["baseline_frequencies_Hz"] = bl["frequencies_Hz"]
-    return JointEnduranceDesign(sk, muscle, math.radians(_num(t, "target", "angle_deg")), float(q0[0]), protocol,
+    return JointEnduranceDesign(sk, muscles, math.radians(_num(t, "target", "angle_deg")), float(q0[0]), protocol,
                                 amplitude=amplitude, **kw, **_isometric_kw(sec, amplitude))
 
 
@@ -239,7 +241,7 @@ def _run_joint(args, out: Path, raw: dict, base: Path, t0: float) -> int:
     stem = out.with_suffix("")
     angles = check_output(Path(args.angles) if args.angles else Path(f"{stem}_angles.csv"), "--angles")
     summary = check_output(Path(args.summary) if args.summary else Path(f"{stem}_summary.json"), "--summary")
-    inputs = {"CONFIG": args.config, **path_values(raw, base, ("preset_file",))}
+    inputs = {"CONFIG": args.config, **joint_inputs(raw, base)}
     check_distinct_outputs({"-o": out, "--angles": angles, "--summary": summary}, inputs)
     design = build_joint_endurance(raw, base)
     res = design.solve()  # SolverError -> exit 1, nothing written

@@ -62,6 +62,7 @@ from neuromech.io.spikes import SpikeTrains
 from neuromech.io.table import TableResult
 from neuromech.metrics import nrmse
 from neuromech.model.anatomy import Muscle
+from neuromech.model.fatigue import enabled as fatigue_enabled
 from neuromech.model.recruitment import Stimulation
 from neuromech.model.skeleton import Skeleton
 from neuromech.parameters import TYPES, Parameters
@@ -255,16 +256,25 @@ class JointEstimator:
 class JointPlant:
     """The simulated limb: the exact model on the skeleton with its own parameters, the angle
     measured with Gaussian noise (``noise_std_rad``, seeded), optionally an added load
-    (:func:`loaded_skeleton`). Re-run from rest with the whole
+    (:func:`loaded_skeleton`). ``silent``: the skeleton's other muscles, not stimulated (each a
+    :class:`~ocp.joint_design.DesignMuscle`-like ``name, path, muscle, params, rest_q_rad``: the
+    elbow's triceps), on the skeleton in every run. Re-run from rest with the whole
     applied history at every :meth:`apply` (module docstring)."""
 
     def __init__(self, skeleton: Skeleton, path: str, muscle: Muscle, params: Parameters, rest_q_rad, q0_rad,
-                 settings: JointLoopSettings, name: str | None = None, added_load_fraction: float = 0.0):
+                 settings: JointLoopSettings, name: str | None = None, added_load_fraction: float = 0.0,
+                 silent=()):
         self.skeleton = loaded_skeleton(skeleton, added_load_fraction)
         self.added_load_fraction = float(added_load_fraction)
         self.path, self.muscle, self.params = path, muscle, params
         self.rest_q_rad, self.q0_rad, self.settings = tuple(rest_q_rad), np.atleast_1d(q0_rad), settings
         self.name = name or path
+        # the joint kernel runs fatigue in every muscle or in none: the silent ones (no discharge)
+        # take the stimulated muscle's switch
+        on = fatigue_enabled(params)
+        self.silent = [JointMuscle(m.path, m.muscle, m.params if fatigue_enabled(m.params) == on
+                                   else m.params.override({"fatigue.enabled": on}),
+                                   SpikeTrains.silent(m.muscle.n_units), tuple(m.rest_q_rad), m.name) for m in silent]
         self.joint = skeleton.q_names[0]
         self.rng = np.random.default_rng(settings.seed)
         self.times, self.amps = np.zeros(0), np.zeros(0)
@@ -281,7 +291,7 @@ class JointPlant:
         else:
             spikes = SpikeTrains.silent(self.muscle.n_units)
         jm = JointMuscle(self.path, self.muscle, self.params, spikes, self.rest_q_rad, self.name)
-        return simulate_joint(self.skeleton, [jm], duration_s, self.q0_rad, output_dt_s=self.settings.output_dt_s)
+        return simulate_joint(self.skeleton, [jm, *self.silent], duration_s, self.q0_rad, output_dt_s=self.settings.output_dt_s)
 
     def apply(self, t0_s: float, amplitudes: np.ndarray) -> dict:
         """Stimulate from ``t0_s`` with one intensity per control step; the window's samples
@@ -452,6 +462,16 @@ class JointLoop:
             need.append(max((-a / b) / (R * self.model.ratio(q)), 0.0))
         return self.model.force.steady_amplitude(np.array(need))
 
+    def guess(self, k0: int, plan: np.ndarray) -> np.ndarray:
+        """The NMPC's starting point: the shifted previous plan, raised to the feed-forward guess
+        (:meth:`first_guess`) where it is below half of it. Below the recruitment threshold the
+        force does not move with the intensity: a plan resting at 0 through a rest period is a
+        stationary point of the Gauss-Newton solve, which then stays at 0 through the next
+        movement (the elbow, whose holds need ~10 % of the biceps' force, sat out whole
+        repetitions)."""
+        ff = self.first_guess(k0)
+        return np.where(plan < 0.5 * ff, ff, plan)
+
     def run(self, progress=None) -> JointLoopResult:
         s = self.settings
         n_steps = int(round(s.duration_s / s.step_s))
@@ -488,7 +508,7 @@ class JointLoop:
             hist.follow(s_fat)
             x0 = np.concatenate([[Fk[k]], hist.at(k, s_fat), [qk[k], qdk[k]]])
             r = self.target_means(k, self.H)
-            sol = self.mpc.solve(x0, np.array([theta, s_fat]), r, u_prev, plan)
+            sol = self.mpc.solve(x0, np.array([theta, s_fat]), r, u_prev, self.guess(k, plan))
             solve_s = time.perf_counter() - t_up
             if sol.success:
                 plan = sol.u
@@ -512,7 +532,9 @@ class JointLoop:
             updates.append({"time_s": k * s.step_s, "nmpc_status": sol.status, "mhe_status": mhe_status,
                             "nmpc_s": sol.wall_s, "nmpc_iterations": sol.iterations, "mhe_s": mhe_s, "solve_s": solve_s,
                             "theta": theta, "s": s_fat})
-            plan = np.concatenate([plan[spu:], np.full(spu, plan[-1])])
+            # shifted; its new tail the feed-forward guess (after failed solves in a row the plan
+            # runs out: holding its last intensity held the elbow flexed through a rest)
+            plan = np.concatenate([plan[spu:], self.first_guess(k + spu)[-spu:]])
             if progress:
                 progress(j + 1, n_upd)
         res = self._result(windows, updates, u_applied, th_at, s_at, fail_mpc, fail_mhe, saturated, G)

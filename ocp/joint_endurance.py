@@ -2,6 +2,7 @@
 
     design = JointEnduranceDesign(skeleton, DesignMuscle("quadriceps", "quadriceps", muscle, params, (1.047,)),
                                   target_rad=1.047, q0_rad=1.365, protocol=Protocol(5.0, 5.0, 1.0))
+    # or a list of DesignMuscle: one designed, the others silent (designed=False: the elbow's triceps)
     res = design.solve()      # JointEnduranceResult; SolverError if no NLP solves
     res.to_csv("schedule.csv"); res.angles_to_csv("angles.csv"); res.summary_to_json("summary.json")
 
@@ -40,8 +41,9 @@ amplitude and the last frequency is appended and kept if it reaches the target t
   the target (bisection on the joint model, to 0.1 % of the device range);
 * the best constant amplitude at that frequency, on a grid of ``baseline_grid`` amplitudes from it
   to the device maximum;
-* the best constant frequency at the device maximum, over ``baseline_frequencies_Hz`` and the
-  reference frequency.
+* the best constant frequency, over ``baseline_frequencies_Hz`` and the reference frequency, at
+  the device maximum and at the best constant amplitude above (on a light limb, the elbow, the
+  maximum throws the joint out of its range at every frequency).
 
 Before any work: a target outside the joint's range, or one the muscle cannot hold even fresh at
 its maximal stimulus (static torque at the reference frequency,
@@ -54,7 +56,7 @@ import json
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -62,7 +64,9 @@ from neuromech.engine.joint import JointMuscle, simulate_joint
 from neuromech.errors import InputError, PhysicalDomainError, check_int, finite_real
 from neuromech.io.atomic import atomic_write_text
 from neuromech.io.provenance import columns
+from neuromech.io.spikes import SpikeTrains
 from neuromech.io.table import write_table
+from neuromech.model.fatigue import enabled as fatigue_enabled
 from neuromech.model.recruitment import MAX_TRAIN_HZ, Stimulation, Train
 from neuromech.model.skeleton import Skeleton
 
@@ -179,7 +183,10 @@ class JointEnduranceResult:
 
 
 class JointEnduranceDesign:
-    """Repeated movements to ``target_rad`` from ``q0_rad`` by one muscle (module docstring). The
+    """Repeated movements to ``target_rad`` from ``q0_rad`` by one muscle (module docstring):
+    ``muscle`` is a :class:`~ocp.joint_design.DesignMuscle`, or a sequence of them with exactly one
+    designed, the others silent (no stimulus: they follow the joint, their passive forces on the
+    skeleton in every exact run, as the elbow's triceps). The
     isometric stage's options (``n_max``, ``amplitude``, ``amplitude_bounds``,
     ``frequency_bounds_Hz``, ``margin``, ``max_iter``, ``frequency_step_Hz``, ``n_sub``,
     ``max_groups``, ``correction_rounds``) go to :class:`ocp.endurance.EnduranceDesign`. Every
@@ -192,6 +199,18 @@ class JointEnduranceDesign:
         self.protocol = protocol or Protocol()
         p = self.protocol
         self.ramp_s = float(p.settle_s if ramp_s is None else ramp_s)
+        muscles = [muscle] if isinstance(muscle, DesignMuscle) else list(muscle)
+        if not muscles or not all(isinstance(m, DesignMuscle) for m in muscles) \
+                or sum(m.designed for m in muscles) != 1:
+            raise InputError("joint.muscles", f"{[getattr(m, 'name', m) for m in muscles]!r}",
+                             'one designed muscle, the others silent (input = "none")')
+        self.design_index = next(i for i, m in enumerate(muscles) if m.designed)
+        muscle = muscles[self.design_index]
+        # the joint kernel runs fatigue in every muscle or in none: a silent muscle (no discharge,
+        # nothing to fatigue) takes the designed one's switch
+        on = fatigue_enabled(muscle.params)
+        muscles = [m if m.designed or fatigue_enabled(m.params) == on
+                   else replace(m, params=m.params.override({"fatigue.enabled": on})) for m in muscles]
         if not (finite_real(self.ramp_s) and 0 <= self.ramp_s <= p.settle_s):
             raise InputError("protocol.ramp_s", f"{ramp_s!r} out of range", f"[0, settle_s = {p.settle_s:g}] s")
         if not (finite_real(tolerance_deg) and 0 <= tolerance_deg <= 30):
@@ -230,7 +249,7 @@ class JointEnduranceDesign:
         with warnings.catch_warnings():   # an out-of-reach target is refused below, not warned about
             warnings.simplefilter("ignore")
             try:
-                jd = JointDesign(skeleton, [muscle], tg, [self.q0_rad], train=PulseTrain(n, self.reference_frequency_Hz),
+                jd = JointDesign(skeleton, muscles, tg, [self.q0_rad], train=PulseTrain(n, self.reference_frequency_Hz),
                                  amplitude=self.amplitude if self.amplitude in ("intensity", "pulse_width") else "intensity")
             except InputError as e:
                 if str(e).startswith("target:"):
@@ -241,8 +260,9 @@ class JointEnduranceDesign:
                              f"an angle up to {jd.reach['best_lo_deg' if self.target_rad < self.q0_rad else 'best_hi_deg']:.1f}"
                              " deg (the best holdable, fresh, at the maximal stimulus)")
         self.joint_design, self.skeleton, self.muscle, self.joint = jd, skeleton, muscle, skeleton.q_names[0]
+        self.muscles = muscles
         self.direction = 1.0 if self.target_rad > self.q0_rad else -1.0
-        self.params_at_target, self.moment_arm_m = jd.isometric_at(0, self.target_rad)
+        self.params_at_target, self.moment_arm_m = jd.isometric_at(self.design_index, self.target_rad)
         self.holding_torque_N_m = float(jd.holding_torque(np.array([self.target_rad]))[0])
         if self.holding_torque_N_m * self.moment_arm_m <= 0:
             raise InputError("target.angle_deg", f"{math.degrees(self.target_rad):.4g} deg needs a torque "
@@ -272,13 +292,15 @@ class JointEnduranceDesign:
         return Stimulation.from_pulses(t, params=dm.params, **kw)
 
     def _simulate(self, amplitudes, frequencies_Hz) -> np.ndarray:
-        """Mean angle (rad) over each repetition's plateau window, exact joint model, fatigue on."""
+        """Mean angle (rad) over each repetition's plateau window, exact joint model, fatigue on
+        (the silent muscles without a spike)."""
         p, dm = self.protocol, self.muscle
         n = len(amplitudes)
         sp = self.stimulation(amplitudes, frequencies_Hz).spike_trains(dm.muscle, dm.params)
         T = (n - 1) * p.period_s + p.on_s + 0.01
-        r = simulate_joint(self.skeleton, [JointMuscle(dm.path, dm.muscle, dm.params, sp, tuple(dm.rest_q_rad), dm.name)],
-                           T, [self.q0_rad], output_dt_s=OUTPUT_DT_S)
+        jms = [JointMuscle(m.path, m.muscle, m.params, sp if m.designed else SpikeTrains.silent(m.muscle.n_units),
+                           tuple(m.rest_q_rad), m.name) for m in self.muscles]
+        r = simulate_joint(self.skeleton, jms, T, [self.q0_rad], output_dt_s=OUTPUT_DT_S)
         q = r[f"q_{self.joint}_rad"]
         out = np.empty(n)
         for j in range(n):
@@ -344,18 +366,21 @@ class JointEnduranceDesign:
             r = self._held_constant(float(x), f)
             if r.held > best.held:
                 best = r
+        # at the maximal amplitude, and at the best constant one (on a light limb such as the elbow
+        # the maximum throws the joint out of its range at every frequency)
         top = self.amplitude_bounds[1]
         best_f = self._held_constant(top, f)
-        for fr in self.baseline_frequencies_Hz:
-            r = self._held_constant(top, fr)
-            if r.held > best_f.held:
-                best_f = r
+        for x in dict.fromkeys((top, float(best.amplitude[0]))):
+            for fr in self.baseline_frequencies_Hz + ((f,) if x != top else ()):
+                r = self._held_constant(x, fr)
+                if r.held > best_f.held:
+                    best_f = r
         return {
             "lowest_constant": (low, f"constant {f:g} Hz at {x0:.3g} {unit}, the lowest {what} reaching the target "
                                      "in the first repetition"),
             "best_constant_amplitude": (best, f"best constant {what} at {f:g} Hz ({best.amplitude[0]:.3g} {unit})"),
-            "best_constant_frequency": (best_f, f"best constant frequency at the maximal {what} "
-                                                f"({best_f.frequency_Hz[0]:g} Hz)"),
+            "best_constant_frequency": (best_f, f"best constant frequency at the maximal or the best constant {what} "
+                                                f"({best_f.frequency_Hz[0]:g} Hz, {best_f.amplitude[0]:.3g} {unit})"),
         }
 
     # ------------------------------------------------------------------ the design

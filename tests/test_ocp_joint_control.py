@@ -117,3 +117,27 @@ def test_the_knee_example_config_builds():
     assert math.isclose(loop.settings.update_period_s, 0.5)
     res = loop.run()
     assert res.summary["closed_loop_rmse_deg"] < 3.0
+
+
+@pytest.mark.extras
+def test_the_elbow_example_with_its_silent_triceps_tracks_one_flexion():
+    """The elbow example (biceps stimulated, triceps input = "none" on the plant), one 6 s
+    repetition with 100 biceps units; a plan resting at 0 mA is not the NMPC's starting point
+    when the target needs force (below the recruitment threshold the Gauss-Newton solve cannot
+    leave it)."""
+    pytest.importorskip("biorbd_casadi")
+    from pathlib import Path
+
+    from ocp.control_cli import closed_loop_from_config
+
+    root = Path(__file__).resolve().parents[1]
+    loop, ol = closed_loop_from_config(root / "examples/configs/control_elbow_flexion.toml",
+                                       ["duration_s=6.0", "open_loop.enabled=false", "parameters.anatomy.n_units=100"])
+    assert loop.plant.joint == "elbow" and [m.name for m in loop.plant.silent] == ["triceps"]
+    k_hold = int(round(2.0 / loop.settings.step_s))               # the hold: 1.25-2.75 s
+    g = loop.guess(k_hold, np.zeros(loop.H))
+    assert np.all(g[:5] > 1.0)                                    # mA: the feed-forward, not the dead zone
+    res = loop.run()
+    assert res.summary["closed_loop_rmse_deg"] < 3.0
+    q = np.degrees(res.table()["q_elbow_rad"])
+    assert 65.0 < q.max() < 85.0                                  # the flexion to 70 deg happened

@@ -171,3 +171,30 @@ def test_a_failed_solve_is_ipopts_status_exit_1_and_nothing_written(tmp_path, ca
     err = capsys.readouterr().err
     assert "Maximum_Iterations_Exceeded" in err
     assert not out.exists() and not (tmp_path / "e_summary.json").exists() and not (tmp_path / "e_angles.csv").exists()
+
+
+@pytest.mark.extras
+def test_the_elbow_example_with_its_silent_triceps_outlasts_the_constant_schedules():
+    """The elbow example's config (biceps designed, triceps input = "none"), shortened: 100 biceps
+    units, 3 s up / 3 s rest, at most 6 repetitions, a 6-point baseline grid."""
+    pytest.importorskip("biorbd_casadi")
+    from pathlib import Path
+
+    from neuromech.cli.config import read_toml
+    from ocp.cli import apply_sets
+    from ocp.endurance_cli import JOINT_TOP_KEYS, build_joint_endurance
+
+    cfg = Path(__file__).resolve().parents[1] / "examples/configs/endurance_elbow_flexion.toml"
+    raw = apply_sets(read_toml(cfg, "config"), ["parameters.anatomy.n_units=100", "protocol.on_s=3.0",
+                                                "protocol.off_s=3.0", "decision.n_max=6", "baseline.grid=6",
+                                                "baseline.frequencies_Hz=[50.0]", "solver.max_groups=40"],
+                     JOINT_TOP_KEYS)
+    d = build_joint_endurance(raw, cfg.parent)
+    assert [(m.name, m.designed) for m in d.muscles] == [("biceps", True), ("triceps", False)]
+    assert d.holding_torque_N_m > 0 and d.moment_arm_m > 0          # flexion: the biceps pulls up
+    res = d.solve()
+    held = res.summary()["held_baselines_exact_joint"]
+    assert res.designed.held > max(held["best_constant_amplitude"], held["best_constant_frequency"])
+    assert res.designed.out_of_range is None
+    q = np.degrees(res.designed.mean_angle_rad[:res.designed.held])
+    assert np.all(q >= 58.0) and np.all(q < 110.0)                   # reached, not thrown to the range (143 deg)

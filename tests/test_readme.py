@@ -48,13 +48,16 @@ SLOW = {
                                                  "docs/make_numbers.py --check's",
     "neuromech design-endurance examples/configs/endurance_knee_extension.toml": "endurance on the knee, ~1 min (docs/ocp.md)",
     "neuromech control-fes examples/configs/control_knee_extension.toml": "60 s of closed loop on the knee, ~2-4 min",
+    "neuromech design-endurance examples/configs/endurance_elbow_flexion.toml": "endurance on the elbow, ~1-4 min (docs/ocp.md)",
+    "neuromech control-fes examples/configs/control_elbow_flexion.toml": "60 s of closed loop on the elbow, ~1-4 min",
 }
 
 #: substring of a README line -> it needs the joint extra (biorbd): skipped without it, run with the
 #: extras (marker ``extras``)
 JOINT = ("examples/configs/knee_extension_fes.toml", "examples/configs/elbow_flexion_fes.toml",
          "examples/configs/design_knee_extension.toml", "examples/configs/endurance_knee_extension.toml",
-         "examples/configs/control_knee_extension.toml")
+         "examples/configs/control_knee_extension.toml", "examples/configs/endurance_elbow_flexion.toml",
+         "examples/configs/control_elbow_flexion.toml")
 
 #: a placeholder: CONFIG.toml, OUT.csv, FORCE, DIR (not a value such as TA or GM, nor a recording's name)
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]{2,}(\.[a-z]+)?$")
