@@ -176,7 +176,8 @@ def test_a_failed_solve_is_ipopts_status_exit_1_and_nothing_written(tmp_path, ca
 @pytest.mark.extras
 def test_the_elbow_example_with_its_silent_triceps_outlasts_the_constant_schedules():
     """The elbow example's config (biceps designed, triceps input = "none"), shortened: 100 biceps
-    units, 3 s up / 3 s rest, at most 6 repetitions, a 6-point baseline grid."""
+    units, 3 s up / 3 s rest, at most 6 repetitions, a 6-point baseline grid, a coarser isometric
+    stage (20 groups, 15 Hz table steps, one correction round); ~13 s at load 6 on 2 cores."""
     pytest.importorskip("biorbd_casadi")
     from pathlib import Path
 
@@ -187,7 +188,9 @@ def test_the_elbow_example_with_its_silent_triceps_outlasts_the_constant_schedul
     cfg = Path(__file__).resolve().parents[1] / "examples/configs/endurance_elbow_flexion.toml"
     raw = apply_sets(read_toml(cfg, "config"), ["parameters.anatomy.n_units=100", "protocol.on_s=3.0",
                                                 "protocol.off_s=3.0", "decision.n_max=6", "baseline.grid=6",
-                                                "baseline.frequencies_Hz=[50.0]", "solver.max_groups=40"],
+                                                "baseline.frequencies_Hz=[50.0]", "solver.max_groups=20",
+                                                "solver.frequency_step_Hz=15.0", "solver.correction_rounds=1",
+                                                "bounds.frequency_Hz=[20.0, 80.0]"],
                      JOINT_TOP_KEYS)
     d = build_joint_endurance(raw, cfg.parent)
     assert [(m.name, m.designed) for m in d.muscles] == [("biceps", True), ("triceps", False)]
