@@ -141,3 +141,20 @@ def test_the_elbow_example_with_its_silent_triceps_tracks_one_flexion():
     assert res.summary["closed_loop_rmse_deg"] < 3.0
     q = np.degrees(res.table()["q_elbow_rad"])
     assert 65.0 < q.max() < 85.0                                  # the flexion to 70 deg happened
+
+
+@pytest.mark.extras
+def test_the_elbow_config_with_two_stimulated_muscles_is_one_line_exit_2(tmp_path, capsys):
+    pytest.importorskip("biorbd_casadi")
+    from pathlib import Path
+
+    cfg = Path(__file__).resolve().parents[1] / "examples/configs/control_elbow_flexion.toml"
+    head, tri = cfg.read_text().split("[joint.muscles.triceps]")
+    text = head + "[joint.muscles.triceps]" + "\n".join(x for x in tri.splitlines()
+                                                        if not x.startswith(("preset", "input")))
+    bad = tmp_path / "c.toml"
+    bad.write_text(text)
+    assert main(["control-fes", str(bad), "-o", str(tmp_path / "r.csv"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "2 stimulated muscles" in err[0]
+    assert not (tmp_path / "r.csv").exists()

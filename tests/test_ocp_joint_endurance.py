@@ -201,3 +201,25 @@ def test_the_elbow_example_with_its_silent_triceps_outlasts_the_constant_schedul
     assert res.designed.out_of_range is None
     q = np.degrees(res.designed.mean_angle_rad[:res.designed.held])
     assert np.all(q >= 58.0) and np.all(q < 110.0)                   # reached, not thrown to the range (143 deg)
+
+
+@pytest.mark.extras
+def test_the_elbow_config_with_two_stimulated_muscles_or_a_bad_input_is_refused():
+    pytest.importorskip("biorbd_casadi")
+    from pathlib import Path
+
+    from neuromech.cli.config import read_toml
+    from ocp.endurance_cli import build_joint_endurance
+
+    cfg = Path(__file__).resolve().parents[1] / "examples/configs/endurance_elbow_flexion.toml"
+    raw = read_toml(cfg, "config")
+    tri = raw["joint"]["muscles"]["triceps"]
+    del tri["input"]
+    with pytest.raises(InputError, match="triceps.preset: not for the stimulated muscle"):
+        build_joint_endurance(raw, cfg.parent)     # a stimulated muscle takes the config's preset
+    del tri["preset"]
+    with pytest.raises(InputError, match="2 stimulated muscles"):
+        build_joint_endurance(raw, cfg.parent)
+    tri["input"] = "stimulation"
+    with pytest.raises(InputError, match="triceps.input"):
+        build_joint_endurance(raw, cfg.parent)
