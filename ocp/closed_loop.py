@@ -36,7 +36,7 @@ import numpy as np
 
 from neuromech.engine.simulate import simulate
 from neuromech.engine.stepping import Stepper
-from neuromech.errors import InputError, SolverError, finite_real
+from neuromech.errors import InputError, SolverError, check_int, finite_real
 from neuromech.io.atomic import atomic_write_text
 from neuromech.io.provenance import plain, sidecar
 from neuromech.io.result import finish_figure
@@ -85,8 +85,9 @@ class LoopSettings:
     smoothness: float = 0.02
     least_stimulation: float = 1e-3
     max_groups: int = 40
-    max_iter: int = 30                   # sqpmethod's (or IPOPT's) iteration cap per solve (ocp.mpc.FALLBACK_MAX_ITER)
-    solver: str = "sqp"                  # "sqp" (sqpmethod + qrqp) | "ipopt", both Gauss-Newton (ocp.mpc)
+    max_iter: int = 30                   # sqpmethod's (or IPOPT's) iteration cap per solve
+    retry_max_iter: int = 10             # the IPOPT retry of a failed sqpmethod solve (ocp.mpc.FALLBACK_MAX_ITER)
+    solver: str = "sqp"                  # "sqp" (sqpmethod + qpOASES) | "ipopt", both Gauss-Newton (ocp.mpc)
     sigma_theta: float = 0.03
     sigma_s: float = 0.05
 
@@ -97,6 +98,8 @@ class LoopSettings:
                 raise InputError(f"controller.{k}" if k not in ("duration_s",) else k, f"{v!r}", "> 0")
         if self.solver not in ("sqp", "ipopt"):
             raise InputError("controller.solver", repr(self.solver), "sqp | ipopt")
+        for k in ("max_iter", "retry_max_iter"):
+            check_int(f"controller.{k}", getattr(self, k), 0, 10000)
         if self.amplitude not in ("intensity", "pulse_width"):
             raise InputError("stimulation.amplitude", repr(self.amplitude), "intensity | pulse_width")
         if self.frequency_Hz > 200.0:
@@ -289,9 +292,9 @@ class ClosedLoop:
         # same config and seed give the same run whatever the machine's load; the caps are sized so
         # that the worst case stays within the update period (docs/ocp.md; the summary measures it)
         self.mpc = Predictive(self.model, self.H, self.force_ref_N, s.smoothness, s.least_stimulation, s.max_iter,
-                              solver=s.solver)
+                              solver=s.solver, retry_max_iter=s.retry_max_iter)
         self.mhe = Estimator(self.model, self.Nw, self.force_ref_N, sigma_y, s.sigma_theta, s.sigma_s,
-                             max_iter=s.max_iter, solver=s.solver)
+                             max_iter=s.max_iter, solver=s.solver, retry_max_iter=s.retry_max_iter)
 
     def target_means(self, k0: int, n: int) -> np.ndarray:
         """The target's mean over control steps k0..k0+n-1 (s.step_s each), from fine samples."""

@@ -45,8 +45,9 @@ Config (TOML; times s, forces N)::
     smoothness = 0.02
     least_stimulation = 1e-3
     max_groups = 40                    # fatigue states of the model
-    max_iter = 30                      # iterations per solve (the IPOPT retry of a failed sqp one: 10 more)
-    solver = "sqp"                     # sqp (sqpmethod + qrqp) | ipopt; Gauss-Newton Hessian (ocp.mpc);
+    max_iter = 30                      # iterations per solve
+    retry_max_iter = 10                # the IPOPT retry of a failed sqp solve
+    solver = "sqp"                     # sqp (sqpmethod + qpOASES) | ipopt; Gauss-Newton Hessian (ocp.mpc);
                                        #   iteration caps only, no wall-time limit: same config and seed, same run
     sigma_theta = 0.03                 # random-walk steps of the estimates per update
     sigma_s = 0.05
@@ -86,7 +87,7 @@ SECTIONS = {
     "plant": ("F_max_scale", "fatigue_rate_scale", "noise_std_N", "seed", "parameters"),
     "stimulation": ("frequency_Hz", "amplitude"),
     "controller": ("update_period_s", "horizon_s", "step_s", "window_s", "smoothness", "least_stimulation",
-                   "max_groups", "max_iter", "solver", "sigma_theta", "sigma_s"),
+                   "max_groups", "max_iter", "retry_max_iter", "solver", "sigma_theta", "sigma_s"),
     "open_loop": ("enabled",),
     "output": ("output_dt_s",),
 }
@@ -192,6 +193,8 @@ def _settings(sec: dict, duration_s: float, joint: bool = False):
         kw["max_groups"] = check_int("controller.max_groups", ctl["max_groups"], 1, 100000)
     if "max_iter" in ctl:
         kw["max_iter"] = check_int("controller.max_iter", ctl["max_iter"], 0, 10000)
+    if "retry_max_iter" in ctl:
+        kw["retry_max_iter"] = check_int("controller.retry_max_iter", ctl["retry_max_iter"], 0, 10000)
     if "solver" in ctl:
         kw["solver"] = ctl["solver"]
     if "noise_std_N" in pl:

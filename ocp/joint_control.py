@@ -163,7 +163,7 @@ class JointPredictive:
     """The NMPC's NLP over ``n_steps`` (built once; module docstring)."""
 
     def __init__(self, model: JointControlModel, n_steps: int, q_ref_rad: float, w_smooth: float, w_amplitude: float,
-                 max_iter: int, solver: str):
+                 max_iter: int, solver: str, retry_max_iter: int | None = None):
         self.model, self.H = model, int(n_steps)
         H, xm = self.H, model.x_max
         v, x0, p = ca.SX.sym("v", H), ca.SX.sym("x0", model.n_states), ca.SX.sym("p", 2)
@@ -175,7 +175,7 @@ class JointPredictive:
         J = ca.sumsqr(R) + w_amplitude * ca.sum1(v) / H
         self._pred = ca.Function("predict", [x0, v, p], [Y])
         self.solver = SolverChain("joint_nmpc", v, ca.vertcat(x0, p, r, u_prev), J, R, max_iter, NMPC_TOL, True,
-                                  solver)
+                                  solver, retry_max_iter)
         self._lam = None
 
     def solve(self, x0, p, r, u_prev: float, guess_u) -> Solution:
@@ -226,7 +226,8 @@ class JointEstimator:
         lo, hi = q_range_rad
         self.lbx = [0.0, 0.2, 0.1, lo, -20.0]
         self.ubx = [10.0, 3.0, 10.0, hi, 20.0]
-        self.solver = SolverChain("joint_mhe", z, P, ca.sumsqr(R), R, s.max_iter, MHE_TOL, False, s.solver)
+        self.solver = SolverChain("joint_mhe", z, P, ca.sumsqr(R), R, s.max_iter, MHE_TOL, False, s.solver,
+                                  s.retry_max_iter)
 
     def solve(self, f_hist, jac, prior, y, u, mask) -> Estimate:
         """``prior`` = (F_0 N, theta, s, q_0 rad, qdot_0 rad/s)."""
@@ -426,7 +427,8 @@ class JointLoop:
         self.H = int(round(s.horizon_s / s.step_s))
         self.Nw = int(round(s.window_s / s.step_s))
         q_ref = max(target.range_rad, math.radians(1.0))
-        self.mpc = JointPredictive(model, self.H, q_ref, s.smoothness, s.least_stimulation, s.max_iter, s.solver)
+        self.mpc = JointPredictive(model, self.H, q_ref, s.smoothness, s.least_stimulation, s.max_iter, s.solver,
+                                   s.retry_max_iter)
         self.mhe = JointEstimator(model, self.Nw, self.force_ref_N, sigma_y, s, plant.skeleton.q_range_rad[0])
 
     def target_means(self, k0: int, n: int, target=None) -> np.ndarray:

@@ -50,7 +50,8 @@ class Estimator:
 
     def __init__(self, model: ControlModel, n_steps: int, force_ref_N: float, sigma_y_N: float,
                  sigma_theta: float = 0.03, sigma_s: float = 0.05, sigma_F: float = 0.05,
-                 bounds_theta=(0.2, 3.0), bounds_s=(0.1, 10.0), max_iter: int = 100, solver: str | None = None):
+                 bounds_theta=(0.2, 3.0), bounds_s=(0.1, 10.0), max_iter: int = 100, solver: str | None = None,
+                 retry_max_iter: int | None = None):
         self.model, self.N = model, int(n_steps)
         G, N = model.n_groups, self.N
         z = ca.SX.sym("z", 3)                           # F_0 / F_ref, theta, s
@@ -70,7 +71,7 @@ class Estimator:
         self.force_ref_N = force_ref_N
         self.lbx = [0.0, bounds_theta[0], bounds_s[0]]
         self.ubx = [10.0, bounds_theta[1], bounds_s[1]]
-        self.solver = SolverChain("mhe", z, P, J, R, max_iter, MHE_TOL, False, solver)
+        self.solver = SolverChain("mhe", z, P, J, R, max_iter, MHE_TOL, False, solver, retry_max_iter)
 
     def solve(self, f_hist: np.ndarray, jac: np.ndarray, prior: tuple[float, float, float], y: np.ndarray,
               u: np.ndarray, mask: np.ndarray) -> Estimate:

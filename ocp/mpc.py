@@ -12,7 +12,7 @@ parameters and a warm start:
 y_k is the step's mean measured force predicted by :class:`ocp.control_model.ControlModel`
 chained over the horizon (single shooting: the H amplitudes are the only variables, the model's
 step function is expanded to SX). Gauss-Newton Hessian (:func:`gauss_newton`); CasADi's
-``sqpmethod`` with ``qrqp`` (default), retried once by IPOPT when it fails (:class:`SolverChain`),
+``sqpmethod`` with qpOASES (default), retried once by IPOPT when it fails (:class:`SolverChain`),
 or IPOPT alone; every solve is bounded by iteration caps only, never by wall time, so a run does
 not depend on the machine's load; the status of every solve is returned, never hidden
 (docs/ocp.md has the measured times of both).
@@ -54,8 +54,8 @@ def gauss_newton(v, p, R, n_g: int = 0, triu: bool = True) -> ca.Function:
                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x" if triu else "hess_gamma_x_x"])
 
 
-#: The NLP solver of the closed loop: "sqp" (CasADi's sqpmethod, Gauss-Newton Hessian, qrqp for
-#: the QPs) or "ipopt" (interior point, same Hessian).
+#: The NLP solver of the closed loop: "sqp" (CasADi's sqpmethod, Gauss-Newton Hessian, qpOASES for
+#: the QPs, :data:`QPSOL`) or "ipopt" (interior point, same Hessian).
 SOLVER = "sqp"
 
 
@@ -73,10 +73,18 @@ def least_squares_solver(name: str, v, p, f, R, max_iter: int, tol: float, warm:
             opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,
                          "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})
         return ca.nlpsol(name, "ipopt", {"x": v, "p": p, "f": f}, opts)
-    opts = {"qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+    opts = {"qpsol": QPSOL, "qpsol_options": QPSOL_OPTIONS,
             "hess_lag": hess, "max_iter": int(max_iter), "print_header": False, "print_iteration": False,
             "print_status": False, "print_time": False, "tol_du": tol, "tol_pr": tol, "error_on_fail": False}
     return ca.nlpsol(name, "sqpmethod", {"x": v, "p": p, "f": f}, opts)
+
+
+#: sqpmethod's QP solver: qpOASES (active set, dense; CasADi's own plugin). Not CasADi's ``qrqp``:
+#: under valgrind, qrqp (CasADi 3.8.1, ``casadi_qrqp_dual_blocking``) wrote 8 bytes past the end of
+#: the solver's work vector in an elbow closed loop whose QPs hit their bounds, which later aborted
+#: the process (``munmap_chunk(): invalid pointer``) at a random place.
+QPSOL = "qpoases"
+QPSOL_OPTIONS = {"printLevel": "none", "error_on_fail": False}
 
 
 #: IPOPT's iterations when it retries a failed sqpmethod solve. With sqpmethod's ``max_iter`` (30 by
@@ -182,7 +190,8 @@ class Predictive:
     """The NMPC's NLP for ``model`` over ``n_steps`` steps (built once)."""
 
     def __init__(self, model: ControlModel, n_steps: int, force_ref_N: float, w_smooth: float = 0.02,
-                 w_amplitude: float = 1e-3, max_iter: int = 100, tol: float = TOL, solver: str | None = None):
+                 w_amplitude: float = 1e-3, max_iter: int = 100, tol: float = TOL, solver: str | None = None,
+                 retry_max_iter: int | None = None):
         self.model, self.H = model, int(n_steps)
         H, xm = self.H, model.x_max
         v = ca.SX.sym("v", H)                      # u / x_max
@@ -198,7 +207,7 @@ class Predictive:
         J = ca.sumsqr(R) + w_amplitude * ca.sum1(v) / H
         self._pred = ca.Function("predict", [x0, v, p], [Y])
         P = ca.vertcat(x0, p, r, u_prev)
-        self.solver = SolverChain("nmpc", v, P, J, R, max_iter, tol, True, solver)
+        self.solver = SolverChain("nmpc", v, P, J, R, max_iter, tol, True, solver, retry_max_iter)
         self._lam = None
 
     def solve(self, x0: np.ndarray, p: np.ndarray, r: np.ndarray, u_prev: float, guess_u: np.ndarray) -> Solution:

@@ -106,6 +106,17 @@ def test_the_ipopt_fallback_at_its_cap_gives_the_same_run_twice():
     assert s["worst_case_update_s"] > 0
 
 
+def test_the_retry_cap_is_the_configs_and_is_checked():
+    """controller.retry_max_iter sets the IPOPT retry's cap (the summary's iteration_caps say it);
+    a value outside [0, 10000] or not an integer is one line naming the key."""
+    loop, _ = ocp.closed_loop_from_config(EXAMPLE, ["duration_s=0.5", "controller.horizon_s=0.5",
+                                                    "controller.retry_max_iter=7"])
+    assert loop.mpc.solver.caps == {"sqp": 30, "ipopt": 7} and loop.mhe.solver.caps == {"sqp": 30, "ipopt": 7}
+    for bad in ("-1", "10001", "2.5", "true"):
+        with pytest.raises(InputError, match=r"^controller\.retry_max_iter: .*an integer in \[0, 10000\]"):
+            ocp.closed_loop_from_config(EXAMPLE, ["duration_s=0.5", f"controller.retry_max_iter={bad}"])
+
+
 def test_ipopt_solver_option_runs_and_reports_ipopt_statuses():
     loop, _ = ocp.closed_loop_from_config(EXAMPLE, ["duration_s=1", "controller.horizon_s=1.0",
                                                     "controller.solver=\"ipopt\""])
