@@ -180,18 +180,20 @@ def control() -> list[str]:
 
 
 def control_joint() -> list[str]:
-    files = _latest("control_knee_extension*.json")
-    what = ("Closed-loop FES on a joint (`neuromech control-fes examples/configs/control_knee_extension.toml`): the "
-            "seated knee, 78.2 -> 60 -> 78.2 deg every 6 s (1 s ramp, 1.5 s hold, 1 s return) for 60 s, "
-            "quadriceps_human (3250 units) at 30 Hz, the plant the exact model on the skeleton with F_max 15 % lower "
-            "and fatigue 30 % faster than the controller's model, 1 deg noise on the measured angle. Goals: angle "
+    files = _latest("control_knee_extension*.json") + _latest("control_elbow_flexion*.json")
+    what = ("Closed-loop FES on a joint (`neuromech control-fes examples/configs/control_knee_extension.toml`, "
+            "`control_elbow_flexion.toml`): the seated knee, 78.2 -> 60 -> 78.2 deg every 6 s (1 s ramp, 1.5 s "
+            "hold, 1 s return) for 60 s, quadriceps_human (3250 units) at 30 Hz; the elbow, 42.6 -> 70 -> 42.6 deg "
+            "on the same timing, the biceps on tibialis_human (400 units), the triceps silent; the plant the exact "
+            "model on the skeleton with F_max 15 % lower and fatigue 30 % faster than the controller's model, "
+            "1 deg noise on the measured angle. Goals: angle "
             "RMSE <= 3 deg and <= half the open loop's; the controller's work per 0.5 s update (fatigue history + "
             "MHE + NMPC, wall) median <= 0.15 and max <= 1 update period. The solves are bounded by iteration "
             "caps only (the same config and seed give the same run); the caps' worst case: every cap's iterations "
             "(both solves, the sqpmethod solve and its IPOPT retry) at the slowest and at the median pace per "
             "iteration the run saw.")
     cmd = ("python -m benchmarks.bench_control --config examples/configs/control_knee_extension.toml "
-           "--out benchmarks/control_knee_extension.json")
+           "--out benchmarks/control_knee_extension.json (and the same with control_elbow_flexion)")
     title = "Closed-loop FES on a joint (`benchmarks/bench_control.py --config`)"
     if not files:
         return _section(title, what, cmd, _none("python -m benchmarks.bench_control --config "
@@ -201,7 +203,7 @@ def control_joint() -> list[str]:
         d = _load(name)
         caps = d.get("iteration_caps") or {}
         cap_txt = "; ".join(f"{k} {'+'.join(str(v) for v in c.values())}" for k, c in caps.items())
-        rows.append([f"{d['duration_s']:g} s", str(d["n_updates"]), f"{d['closed_loop_rmse_deg']:.2f} deg",
+        rows.append([Path(d["config"]).stem, f"{d['duration_s']:g} s", str(d["n_updates"]), f"{d['closed_loop_rmse_deg']:.2f} deg",
                      f"{d['open_loop_rmse_deg']:.2f} deg" if d["open_loop_rmse_deg"] is not None else "-",
                      f"{1e3 * d['solve_time_median_s']:.1f} ms ({d['median_over_period']:.3f})",
                      f"{1e3 * d['solve_time_max_s']:.0f} ms ({d['max_over_period']:.2f})",
@@ -212,7 +214,7 @@ def control_joint() -> list[str]:
                      if d.get("worst_case_median_pace_over_period") is not None else "-",
                      f"{d['command_wall_s']:.0f} s", _load_avg(d)])
         where.append(f"* {_where(name, d)}; goals {d['goals']}")
-    body = where + [""] + _table(["simulated", "updates", "closed-loop RMSE", "open-loop RMSE",
+    body = where + [""] + _table(["config", "simulated", "updates", "closed-loop RMSE", "open-loop RMSE",
                                   "work per update, median (x period)", "max (x period)",
                                   "failed solves (NMPC / MHE)", "iteration caps (sqp+ipopt)",
                                   "attempts at a cap (NMPC / MHE)", "caps' worst case, slowest / median pace (x period)",

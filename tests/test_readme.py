@@ -57,7 +57,7 @@ SLOW = {
 JOINT = ("examples/configs/knee_extension_fes.toml", "examples/configs/elbow_flexion_fes.toml",
          "examples/configs/design_knee_extension.toml", "examples/configs/endurance_knee_extension.toml",
          "examples/configs/control_knee_extension.toml", "examples/configs/endurance_elbow_flexion.toml",
-         "examples/configs/control_elbow_flexion.toml")
+         "examples/configs/control_elbow_flexion.toml", "examples/configs/design_elbow_flexion.toml")
 
 #: a placeholder: CONFIG.toml, OUT.csv, FORCE, DIR (not a value such as TA or GM, nor a recording's name)
 PLACEHOLDER = re.compile(r"^[A-Z][A-Z0-9_]{2,}(\.[a-z]+)?$")
