@@ -33,7 +33,10 @@ Objective (weighted sum of dimensionless terms, names as in :mod:`ocp.design`):
   (node spacing as the weight), ``range`` the target's max - min: its square root is the angle's
   NRMSE (eq 29) on the nodes;
 * ``charge``, ``smoothness``: :func:`ocp.nlp.charge_term`, :func:`ocp.nlp.smoothness_term` per
-  designed muscle, summed over the muscles (so co-contraction costs charge).
+  designed muscle, summed over the muscles (so co-contraction costs charge);
+* ``fibre_time`` (the fatigue proxy, as in :mod:`ocp.design`): per designed muscle the recruited
+  fibre fraction of each pulse (eq 3/4, the surrogate's smoothed clip) times the time to the next
+  pulse (the last: the mean interval), over the horizon, summed over the muscles.
 
 The tracking residuals are linear in the node states, so the Gauss-Newton Hessian (default,
 :func:`ocp.nlp.gauss_newton_hessian`) needs no second derivative of the interval Function.
@@ -87,7 +90,7 @@ from .options import SolverOptions
 from .schedule import PulseTrain, Schedule
 
 #: The objective terms of a joint design.
-JOINT_OBJECTIVES = ("tracking", "charge", "smoothness")
+JOINT_OBJECTIVES = ("tracking", "charge", "smoothness", "fibre_time")
 #: IPOPT return statuses accepted as a solution.
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: Most pulses of one joint design (each a shooting interval of the coupled model).
@@ -642,6 +645,16 @@ class _JointNLP:
                          else smoothness_term(Zm[k, :].T)) for k in range(Kd))
                 terms[name] = (e, d.objective[name])
                 other = other + d.objective[name] * e
+        if "fibre_time" in d.objective:
+            gaps = np.diff(d.times)
+            delta = ca.DM(np.append(gaps, gaps.mean() if gaps.size else d.horizon_s - d.times[0]))
+            zs = ca.SX.sym("z")
+            e = 0
+            for k, m in enumerate(self.designed):
+                a = ca.Function("alpha", [zs], [sur.surrogates[m].alpha(zs)]).map(n)(Zm[k, :])
+                e = e + ca.mtimes(a, delta) / d.horizon_s
+            terms["fibre_time"] = (e, d.objective["fibre_time"])
+            other = other + d.objective["fibre_time"] * e
         f = ca.sumsqr(r) + other
         self._terms = ca.Function("terms", [v], [e for e, _ in terms.values()])
         self._term_names = [(k, w_) for k, (_, w_) in terms.items()]

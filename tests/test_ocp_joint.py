@@ -91,13 +91,29 @@ def test_a_design_on_the_pendulum_tracks_and_its_exact_resimulation_is_close(tmp
     assert (tmp_path / "s.png").stat().st_size > 0
 
 
+def test_the_fatigue_term_trades_tracking_for_less_recruited_fibre_time(tmp_path, capsys):
+    """objective.fibre_time (the fatigue proxy) on a joint: weighted, the design recruits less
+    fibre-time than the tracking-only design, and tracks a little worse; both terms are reported."""
+    runs = {}
+    for w in (0.0, 0.3):
+        cfg = tmp_path / f"pend{w}.toml"
+        cfg.write_text(CONFIG.replace("smoothness = 1e-2", f"smoothness = 1e-2\nfibre_time = {w}"))
+        out = tmp_path / f"s{w}.csv"
+        assert main(["design-fes", str(cfg), "-o", str(out), "--trajectory", str(tmp_path / f"t{w}.csv")]) == 0
+        runs[w] = json.loads((tmp_path / f"t{w}.json").read_text())["design"]
+    capsys.readouterr()
+    lo, hi = runs[0.0]["terms"], runs[0.3]["terms"]
+    assert hi["fibre_time"]["value"] < 0.9 * lo["fibre_time"]["value"], (lo, hi)
+    assert hi["tracking"]["value"] > lo["tracking"]["value"]
+
+
 @pytest.mark.parametrize("edit, field, code", [
     (("angle_deg = 20.0", "angle_deg = 95.0"), "target", 2),                     # outside [-90, 90] deg
     (("q0_deg = [0.0]", "q0_deg = [100.0]"), "joint.q0_deg", 2),
     (('shape = "ramp_hold_return"', 'shape = "sine"'), "target.shape", 2),
     (("[joint.muscles.quadriceps]", "[joint.muscles.quadriceps]\ninput = \"train\""), "joint.muscles.quadriceps.input", 2),
     (("n_pulses = 41", "n_pulses = 43"), "pulses", 2),                            # after the horizon
-    (("smoothness = 1e-2", "smoothness = 1e-2\nfibre_time = 1.0"), "objective.fibre_time", 2),
+    (("smoothness = 1e-2", "smoothness = 1e-2\nplateau = 1.0"), "objective.plateau", 2),
 ])
 def test_bad_joint_design_input_is_one_line_and_writes_nothing(tmp_path, capsys, edit, field, code):
     cfg = tmp_path / "pend.toml"
