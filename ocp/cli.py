@@ -420,6 +420,21 @@ def joint_inputs(raw: dict, base_dir: str | os.PathLike) -> dict:
     return out
 
 
+def one_stimulated_muscle(jt: dict, skeleton, base_dir: str | os.PathLike, raw: dict) -> list:
+    """:func:`joint_muscles` of a ``[joint]`` table whose command stimulates one muscle (the
+    config's preset: design-endurance and control-fes on a joint), the others silent; any other
+    count is one line naming ``joint.muscles``."""
+    mus = expect_table("joint.muscles", jt.get("muscles", {}))
+    muscles = joint_muscles(mus, skeleton, base_dir,
+                            {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw},
+                            designed_keys=("path", "rest_deg"))
+    n = sum(m.designed for m in muscles)
+    if n != 1:
+        raise InputError("joint.muscles", f"{n} stimulated muscles",
+                         'one [joint.muscles.NAME] stimulated (the config\'s preset), the others input = "none"')
+    return muscles
+
+
 def _run_joint(args, out: Path, raw: dict, base: Path, t0: float) -> int:
     """``design-fes`` on a config with a ``[joint]`` section: the schedule (-o), the angles
     (--trajectory) and the figure (--plot), one output set."""

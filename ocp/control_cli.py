@@ -79,7 +79,7 @@ from neuromech.cli.outputs import (check_distinct_outputs, check_output, check_s
 from neuromech.cli.config import expect_table, parameters_from_config, path_values, read_toml
 from neuromech.errors import InputError, check_int, finite_real
 
-from .cli import apply_sets, config_sections, joint_inputs, joint_muscles, optional_outputs, read_command_config
+from .cli import apply_sets, config_sections, joint_inputs, one_stimulated_muscle, optional_outputs, read_command_config
 
 TOP_KEYS = ("description", "preset", "preset_file", "duration_s", "parameters", "fatigue", "plant", "target",
             "stimulation", "controller", "open_loop", "output", "joint")
@@ -308,12 +308,7 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
     if not lo <= q0[0] <= hi:
         raise InputError("joint.q0_deg", f"{np.degrees(q0).tolist()} deg",
                          f"[{np.degrees(lo):.4g}, {np.degrees(hi):.4g}] deg (the model's range)")
-    mus = expect_table("joint.muscles", jt.get("muscles", {}))
-    jms = joint_muscles(mus, sk, base, {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw},
-                        designed_keys=("path", "rest_deg"))
-    if sum(m.designed for m in jms) != 1:
-        raise InputError("joint.muscles", f"{sum(m.designed for m in jms)} stimulated muscles",
-                         'one [joint.muscles.NAME] stimulated (the config\'s preset), the others input = "none"')
+    jms = one_stimulated_muscle(jt, sk, base, raw)
     for m in jms:
         if m.path not in sk.muscle_names:
             raise InputError(f"joint.muscles.{m.name}.path", f"{m.path!r} is not a muscle of {sk.source}",

@@ -84,10 +84,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from neuromech.cli.outputs import (check_distinct_outputs, check_output, check_stem_output, commit_outputs, new_folders_note)
-from neuromech.cli.config import expect_table, parameters_from_config, path_values
+from neuromech.cli.config import parameters_from_config, path_values
 from neuromech.errors import InputError
 
-from .cli import config_sections, joint_inputs, joint_muscles, optional_outputs, read_command_config
+from .cli import config_sections, joint_inputs, one_stimulated_muscle, optional_outputs, read_command_config
 
 TOP_KEYS = ("description", "preset", "preset_file", "parameters", "fatigue", "protocol", "target", "decision",
             "bounds", "solver", "baseline")
@@ -202,12 +202,7 @@ def build_joint_endurance(raw: dict, base_dir: str | os.PathLike = "."):
     params, _ = parameters_from_config(raw, base)
     sk = load_model(jt["model"], base)
     q0 = angles_rad("joint.q0_deg", jt.get("q0_deg"), sk.nq)
-    mus = expect_table("joint.muscles", jt.get("muscles", {}))
-    muscles = joint_muscles(mus, sk, base, {k: raw[k] for k in ("preset", "preset_file", "parameters") if k in raw},
-                            designed_keys=("path", "rest_deg"))
-    if sum(m.designed for m in muscles) != 1:
-        raise InputError("joint.muscles", f"{sum(m.designed for m in muscles)} stimulated muscles",
-                         'one [joint.muscles.NAME] designed (the config\'s preset), the others input = "none"')
+    muscles = one_stimulated_muscle(jt, sk, base, raw)
     # the designed muscle: the config's parameters with its [fatigue]
     muscles = [replace(m, muscle=nm.Muscle.from_parameters(params), params=params) if m.designed else m for m in muscles]
     pr = sec["protocol"]
