@@ -87,7 +87,9 @@ QPSOL = "qpoases"
 QPSOL_OPTIONS = {"printLevel": "none", "error_on_fail": False}
 
 
-#: IPOPT's iterations when it retries a failed sqpmethod solve. With sqpmethod's ``max_iter`` (30 by
+#: IPOPT's iterations when it retries a failed sqpmethod solve, by default (``controller.retry_max_iter``;
+#: the knee and elbow examples take 50: with qpOASES their sqpmethod solves stall more often on the
+#: recruitment curve's foot, and 10 left some failed). With sqpmethod's ``max_iter`` (30 by
 #: default, ``controller.max_iter``) the only bound of a solve: no wall-time limit, so the same
 #: config and seed give the same run whatever the machine's load. Sized so that the worst case
 #: (both of an update's solves at both caps) stays within the 0.5 s update period at this 2-core
