@@ -165,6 +165,17 @@ class Plant:
         return w
 
 
+def status_counts(updates: list[dict]) -> dict:
+    """How many updates ended with each NMPC and MHE status (``"nmpc: Solve_Succeeded": 118``...):
+    the summary's ``solver_statuses``."""
+    statuses: dict = {}
+    for u in updates:
+        for key in ("nmpc_status", "mhe_status"):
+            name = f"{key.split('_')[0]}: {u[key]}"
+            statuses[name] = statuses.get(name, 0) + 1
+    return statuses
+
+
 @dataclass
 class ClosedLoopResult(TableResult):
     time_s: np.ndarray
@@ -417,11 +428,7 @@ class ClosedLoop:
                   amp: u_applied[step_of], "fatigue_estimated": est_fatigue[k_of], "fatigue_plant": fat_plant,
                   "theta_estimated": theta_at[k_of], "s_estimated": s_at[k_of]}
         solve = np.array([u["solve_s"] for u in updates])
-        statuses: dict = {}
-        for u in updates:
-            for key in ("nmpc_status", "mhe_status"):
-                name = f"{key.split('_')[0]}: {u[key]}"
-                statuses[name] = statuses.get(name, 0) + 1
+        statuses = status_counts(updates)
         summary = {
             "update_period_s": s.update_period_s, "horizon_s": s.horizon_s, "step_s": s.step_s,
             "window_s": s.window_s, "solver": s.solver, "duration_s": s.duration_s, "frequency_Hz": s.frequency_Hz,

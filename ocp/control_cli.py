@@ -134,6 +134,19 @@ def _num(sec: dict, field: str, key: str, lo: float, hi: float, lo_open: bool = 
     return float(v)
 
 
+def _model_and_plant(params, plant: dict):
+    """(the plant's parameters, the controller's Muscle, the plant's Muscle): the two anatomies
+    must agree (only the physiology differs), else one line naming ``plant.parameters.anatomy``."""
+    import neuromech as nm
+
+    plant_params = _plant_parameters(params, plant)
+    muscle, plant_muscle = nm.Muscle.from_parameters(params), nm.Muscle.from_parameters(plant_params)
+    if plant_muscle.n_units != muscle.n_units:
+        raise InputError("plant.parameters.anatomy", f"{plant_muscle.n_units} units against the model's {muscle.n_units}",
+                         "the same anatomy (only the physiology differs)")
+    return plant_params, muscle, plant_muscle
+
+
 def _plant_parameters(nominal, plant: dict):
     """The plant's parameters: the nominal set with F_max and the fatigue rates scaled, then the
     plant's own overrides."""
@@ -214,8 +227,6 @@ def _settings(sec: dict, duration_s: float, joint: bool = False):
 
 def build_loop(raw: dict, base_dir: str | os.PathLike = ".", warn=None):
     """(ClosedLoop, open-loop settings, nominal params) from a parsed config: every check, no run."""
-    import neuromech as nm
-
     from .closed_loop import ClosedLoop, Plant
     from .control_model import StepResponse
     from .targets import from_spec
@@ -225,12 +236,7 @@ def build_loop(raw: dict, base_dir: str | os.PathLike = ".", warn=None):
         return build_joint_loop(raw, base, warn=warn)
     raw, sec = config_sections(raw, TOP_KEYS, SECTIONS)
     duration, params = _duration_and_parameters(raw, base)
-    plant_params = _plant_parameters(params, sec["plant"])
-    muscle = nm.Muscle.from_parameters(params)
-    plant_muscle = nm.Muscle.from_parameters(plant_params)
-    if plant_muscle.n_units != muscle.n_units:
-        raise InputError("plant.parameters.anatomy", f"{plant_muscle.n_units} units against the model's {muscle.n_units}",
-                         "the same anatomy (only the physiology differs)")
+    plant_params, muscle, plant_muscle = _model_and_plant(params, sec["plant"])
     settings = _settings(sec, duration)
     from .checks import check_controller_size
 
@@ -286,7 +292,6 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
     the controller tracks it clipped to the reachable angles."""
     import warnings
 
-    import neuromech as nm
     from neuromech.cli.joint_config import angles_rad, load_model
     from neuromech.errors import NeuromechWarning
 
@@ -316,12 +321,7 @@ def build_joint_loop(raw: dict, base: Path, warn=None):
     stim = next(m for m in jms if m.designed)
     silent = [m for m in jms if not m.designed]
     name, path, rest = stim.name, stim.path, tuple(float(x) for x in stim.rest_q_rad)
-    plant_params = _plant_parameters(params, sec["plant"])
-    muscle = nm.Muscle.from_parameters(params)
-    plant_muscle = nm.Muscle.from_parameters(plant_params)
-    if plant_muscle.n_units != muscle.n_units:
-        raise InputError("plant.parameters.anatomy", f"{plant_muscle.n_units} units against the model's {muscle.n_units}",
-                         "the same anatomy (only the physiology differs)")
+    plant_params, muscle, plant_muscle = _model_and_plant(params, sec["plant"])
     settings = _settings(sec, duration, joint=True)
     from .checks import check_controller_size
 

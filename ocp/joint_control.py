@@ -67,7 +67,7 @@ from neuromech.model.recruitment import Stimulation
 from neuromech.model.skeleton import Skeleton
 from neuromech.parameters import TYPES, Parameters
 
-from .closed_loop import LoopSettings
+from .closed_loop import LoopSettings, status_counts
 from .control_model import ControlModel, FatigueHistory
 from .joint_design import JointTarget
 from .mpc import SolverChain, cap_report
@@ -543,11 +543,7 @@ class JointLoop:
                   "intensity_mA": u_applied[step_of], "theta_estimated": th_at[k_of], "s_estimated": s_at[k_of],
                   "fatigue_plant": self.plant.fatigue(last)[keep]}
         solve = np.array([u["solve_s"] for u in updates])
-        statuses: dict = {}
-        for u in updates:
-            for key in ("nmpc_status", "mhe_status"):
-                name = f"{key.split('_')[0]}: {u[key]}"
-                statuses[name] = statuses.get(name, 0) + 1
+        statuses = status_counts(updates)
         err = series[f"q_{jn}_rad"] - series[f"q_target_{jn}_rad"]
         summary = {
             "update_period_s": s.update_period_s, "horizon_s": s.horizon_s, "step_s": s.step_s, "window_s": s.window_s,
