@@ -63,14 +63,19 @@ def test_roundtrip_keeps_trains_and_force(tmp_path):
     assert pulses[0][0] == round(sp.unit(0)[0] * fs)
 
 
+def _gz(b: bytes) -> bytes:
+    # mtime 0: the bytes, hence the test ids, are the same in every pytest-xdist worker
+    return gzip.compress(b, mtime=0)
+
+
 @pytest.mark.parametrize("content, problem", [
     (b"not json at all", "not JSON"),
-    (gzip.compress(b"[1, 2]"), "JSON object"),
-    (gzip.compress(json.dumps({"FSAMP": "2048"}).encode()), "MUPULSES"),
-    (gzip.compress(json.dumps({"FSAMP": "-1", "MUPULSES": "[[1]]"}).encode()), "FSAMP"),
-    (gzip.compress(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1.5]]", "REF_SIGNAL":
+    (_gz(b"[1, 2]"), "JSON object"),
+    (_gz(json.dumps({"FSAMP": "2048"}).encode()), "MUPULSES"),
+    (_gz(json.dumps({"FSAMP": "-1", "MUPULSES": "[[1]]"}).encode()), "FSAMP"),
+    (_gz(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1.5]]", "REF_SIGNAL":
                                json.dumps({"columns": [0], "index": [0], "data": [[0.0]]})}).encode()), "integer"),
-    (gzip.compress(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1]]"}).encode()), "REF_SIGNAL"),
+    (_gz(json.dumps({"FSAMP": "2048", "MUPULSES": "[[1]]"}).encode()), "REF_SIGNAL"),
 ])
 def test_bad_emgfiles_are_one_line_errors(tmp_path, content, problem):
     p = tmp_path / "bad.json"
